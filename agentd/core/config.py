@@ -1,0 +1,267 @@
+"""Robot configuration: the typed, validated contents of ``configs/robots/<kind>.yaml``.
+
+Every model forbids unknown keys, so a typo is an error that names the key, and every number has
+a documented unit and range. ``load_robot_config`` reads a YAML file (or a bundled kind name) and
+applies ``--set key.path=value`` overrides, validated like the file itself.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from agentd.core.types import Footprint, KinematicModel, Limits
+from agentd.resources import bundled_config_dir
+
+
+class ConfigError(ValueError):
+    """A robot config that cannot be used; the message names the file and the key."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class FootprintConfig(_Strict):
+    length: float = Field(gt=0, le=5, description="body length along x (m)")
+    width: float = Field(gt=0, le=5, description="body width along y (m)")
+    base_link_offset: float = Field(0.0, ge=-2.5, le=2.5, description="rectangle centre ahead of base link (m)")
+
+    def to_footprint(self) -> Footprint:
+        return Footprint(self.length, self.width, self.base_link_offset)
+
+
+class SteeringConfig(_Strict):
+    """Servo mapping of an Ackermann car: servo = gain·δ + offset, clipped to [servo_min, servo_max].
+
+    The usable steering range, and so the planner's curvature limit, follows from the clip:
+    δ_max = min(|servo_min − offset|, |servo_max − offset|) / |gain|, c_max = tan(δ_max)/wheelbase.
+    """
+
+    servo_gain: float
+    servo_offset: float = Field(ge=0, le=1)
+    servo_min: float = Field(ge=0, le=1)
+    servo_max: float = Field(ge=0, le=1)
+
+    @model_validator(mode="after")
+    def _check(self) -> SteeringConfig:
+        if self.servo_gain == 0:
+            raise ValueError("servo_gain must be non-zero")
+        if not self.servo_min < self.servo_offset < self.servo_max:
+            raise ValueError("need servo_min < servo_offset < servo_max")
+        return self
+
+    def max_steering_angle(self) -> float:
+        """δ_max (rad): the largest steering angle reachable on both sides."""
+        span = min(abs(self.servo_min - self.servo_offset), abs(self.servo_max - self.servo_offset))
+        return span / abs(self.servo_gain)
+
+
+#: Servo presets (protocol facts in shared/reference/protocols.md).
+STEERING_PRESETS: dict[str, SteeringConfig] = {
+    "ut-automata": SteeringConfig(servo_gain=-0.9015, servo_offset=0.5, servo_min=0.05, servo_max=0.95),
+    "f1tenth": SteeringConfig(servo_gain=-1.2135, servo_offset=0.5304, servo_min=0.15, servo_max=0.85),
+}
+
+
+class KinematicsConfig(_Strict):
+    model: KinematicModel
+    wheelbase: float | None = Field(None, gt=0, le=5, description="Ackermann wheelbase (m)")
+    steering_preset: Literal["ut-automata", "f1tenth"] | None = Field(
+        None, description="Ackermann servo preset; sets the curvature limit"
+    )
+    steering: SteeringConfig | None = Field(None, description="explicit servo mapping (overrides the preset)")
+    max_curvature: float | None = Field(
+        None, gt=0, le=50, description="arc curvature limit (1/m); derived from steering for Ackermann"
+    )
+    max_curvature_rate: float = Field(20.0, gt=0, le=1000, description="Ackermann steering rate ((1/m)/s)")
+
+    @model_validator(mode="after")
+    def _check(self) -> KinematicsConfig:
+        if self.model is KinematicModel.ACKERMANN:
+            if self.wheelbase is None:
+                raise ValueError("ackermann kinematics need 'wheelbase'")
+            if self.steering is None and self.steering_preset is None and self.max_curvature is None:
+                raise ValueError("ackermann kinematics need 'steering_preset', 'steering' or 'max_curvature'")
+        return self
+
+    def steering_mapping(self) -> SteeringConfig | None:
+        if self.steering is not None:
+            return self.steering
+        if self.steering_preset is not None:
+            return STEERING_PRESETS[self.steering_preset]
+        return None
+
+    def curvature_limit(self) -> float:
+        """The planner's curvature limit (1/m)."""
+        steering = self.steering_mapping()
+        if self.model is KinematicModel.ACKERMANN and steering is not None:
+            assert self.wheelbase is not None
+            derived = math.tan(steering.max_steering_angle()) / self.wheelbase
+            return min(derived, self.max_curvature) if self.max_curvature else derived
+        return self.max_curvature if self.max_curvature is not None else 2.5
+
+
+class LimitsConfig(_Strict):
+    max_speed: float = Field(gt=0, le=10, description="m/s")
+    max_accel: float = Field(gt=0, le=20, description="m/s²")
+    max_decel: float = Field(gt=0, le=20, description="m/s²")
+    max_omega: float = Field(gt=0, le=20, description="rad/s")
+    max_alpha: float = Field(gt=0, le=100, description="rad/s²")
+    max_lateral_speed: float = Field(0.0, ge=0, le=10, description="m/s, holonomic robots only")
+
+
+class CriticWeights(_Strict):
+    """Weights w_m of the named critics; cost = Σ w_m φ_m (see agentd.planner.critics)."""
+
+    progress: float = Field(1.0, ge=0, le=100, description="distance from arc end to carrot (m)")
+    free_path: float = Field(0.1, ge=0, le=100, description="minus free path length (m)")
+    clearance: float = Field(0.5, ge=0, le=100, description="minus clearance from the footprint (m)")
+
+
+class PlannerConfig(_Strict):
+    num_arcs: int = Field(41, ge=3, le=201, description="constant-curvature arcs sampled per cycle")
+    carrot_dist: float = Field(2.0, gt=0, le=20, description="pure-pursuit look-ahead (m)")
+    obstacle_margin: float = Field(0.1, ge=0, le=1, description="safety margin around the footprint (m)")
+    max_free_path: float = Field(4.0, gt=0, le=20, description="cap on an arc's length (m)")
+    max_clearance: float = Field(1.0, gt=0, le=10, description="cap on clearance (m)")
+    local_fov_deg: float = Field(90.0, gt=0, le=180, description="turn in place beyond this carrot bearing")
+    goal_tolerance: float = Field(0.15, gt=0, le=2, description="stop within this distance of the goal (m)")
+    max_plan_deviation: float = Field(0.75, gt=0, le=10, description="replan beyond this distance (m)")
+    prediction_horizon: float = Field(0.6, ge=0, le=5, description="others propagated this far ahead (s)")
+    point_spacing: float = Field(0.05, gt=0.005, le=0.5, description="wall/robot sampling spacing (m)")
+    weights: CriticWeights = CriticWeights()
+
+
+class PriorityConfig(_Strict):
+    speed_policy: str = Field("inverse-sigma", description="how σ limits speed (agentd.priority.speed)")
+    headway_s: float = Field(1.0, gt=0, le=30, description="time headway between turns (s)")
+
+
+class LocalizationConfig(_Strict):
+    source: Literal["exact", "odometry", "pose_topic"] = "exact"
+    topic: str | None = Field(None, description="pose topic key when source is pose_topic")
+
+
+class DriverConfig(BaseModel):
+    """Driver selection; the remaining keys belong to the driver and are validated by it."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+    name: str = "loopback"
+
+
+class RobotConfig(_Strict):
+    kind: str = Field(description="robot kind, e.g. f110, jackal, spot")
+    footprint: FootprintConfig
+    kinematics: KinematicsConfig
+    limits: LimitsConfig
+    planner: PlannerConfig = PlannerConfig()
+    priority: PriorityConfig = PriorityConfig()
+    localization: LocalizationConfig = LocalizationConfig()
+    driver: DriverConfig = DriverConfig()
+    control_rate_hz: float = Field(40.0, gt=1, le=1000, description="control loop rate (Hz)")
+
+    @model_validator(mode="after")
+    def _check(self) -> RobotConfig:
+        if self.kinematics.model is KinematicModel.HOLONOMIC and self.limits.max_lateral_speed == 0:
+            pass  # holonomic robot planning with arcs only: lateral speed unused
+        return self
+
+    def footprint_obj(self) -> Footprint:
+        return self.footprint.to_footprint()
+
+    def limits_obj(self) -> Limits:
+        lim = self.limits
+        return Limits(
+            max_speed=lim.max_speed,
+            max_accel=lim.max_accel,
+            max_decel=lim.max_decel,
+            max_omega=lim.max_omega,
+            max_alpha=lim.max_alpha,
+            max_curvature=self.kinematics.curvature_limit(),
+            max_lateral_speed=lim.max_lateral_speed,
+            max_curvature_rate=self.kinematics.max_curvature_rate,
+        )
+
+    def envelope_width(self) -> float:
+        """Width (m) the robot needs to pass a gap: footprint width plus a margin on each side."""
+        return self.footprint.width + 2 * self.planner.obstacle_margin
+
+
+def _format_validation_error(source: str, err: ValidationError) -> str:
+    lines = [f"{source}: invalid robot config"]
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"]) or "(top level)"
+        msg = e["msg"]
+        if e["type"] == "extra_forbidden":
+            msg = "unknown key"
+        lines.append(f"  {loc}: {msg}")
+    return "\n".join(lines)
+
+
+def parse_override(item: str) -> tuple[list[str], Any]:
+    """Parse ``key.path=value``; the value is read as YAML (numbers, booleans, lists)."""
+    if "=" not in item:
+        raise ConfigError(f"--set {item!r}: expected key.path=value")
+    key, _, raw = item.partition("=")
+    path = [p for p in key.strip().split(".") if p]
+    if not path:
+        raise ConfigError(f"--set {item!r}: empty key")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"--set {item!r}: cannot read value: {exc}") from exc
+    return path, value
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Return a copy of ``data`` with each ``key.path=value`` applied (nested dicts are created)."""
+    import copy
+
+    out = copy.deepcopy(data)
+    for item in overrides:
+        path, value = parse_override(item)
+        node = out
+        for part in path[:-1]:
+            nxt = node.get(part)
+            if nxt is None:
+                nxt = node[part] = {}
+            if not isinstance(nxt, dict):
+                raise ConfigError(f"--set {item!r}: {part!r} is not a section")
+            node = nxt
+        node[path[-1]] = value
+    return out
+
+
+def resolve_robot_config_path(name_or_path: str | Path) -> Path:
+    """A path to a YAML file, or a bundled kind name (``f110``, ``jackal``, ``spot``)."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        if not p.is_file():
+            raise ConfigError(f"{p}: no such robot config file")
+        return p
+    bundled = bundled_config_dir() / "robots" / f"{name_or_path}.yaml"
+    if bundled.is_file():
+        return bundled
+    kinds = sorted(q.stem for q in (bundled_config_dir() / "robots").glob("*.yaml"))
+    raise ConfigError(f"unknown robot kind {str(name_or_path)!r}; bundled kinds: {', '.join(kinds)}")
+
+
+def load_robot_config(name_or_path: str | Path, overrides: list[str] | None = None) -> RobotConfig:
+    """Load and validate a robot config; raises :class:`ConfigError` naming the file and key."""
+    path = resolve_robot_config_path(name_or_path)
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level")
+    data = apply_overrides(data, overrides or [])
+    try:
+        return RobotConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format_validation_error(str(path), exc)) from None

@@ -1,0 +1,18 @@
+# Boston Dynamics Spot: legged, holonomic body velocity (v_x, v_y, ω) through the bosdyn SDK.
+# Kept to ≤ 1.0 m/s and ≤ 1.0 m/s² (the SDK itself limits acceleration to 4 m/s²).
+kind: spot
+footprint: {length: 1.1, width: 0.5}
+kinematics:
+  model: holonomic
+  max_curvature: 2.5        # 1/m
+limits:
+  max_speed: 1.0            # m/s
+  max_accel: 1.0            # m/s²
+  max_decel: 1.0            # m/s²
+  max_omega: 1.0            # rad/s
+  max_alpha: 2.0            # rad/s²
+  max_lateral_speed: 0.5    # m/s
+planner:
+  obstacle_margin: 0.1
+localization: {source: exact}
+driver: {name: loopback}
