@@ -29,7 +29,9 @@ class _Strict(BaseModel):
 class FootprintConfig(_Strict):
     length: float = Field(gt=0, le=5, description="body length along x (m)")
     width: float = Field(gt=0, le=5, description="body width along y (m)")
-    base_link_offset: float = Field(0.0, ge=-2.5, le=2.5, description="rectangle centre ahead of base link (m)")
+    base_link_offset: float = Field(
+        0.0, ge=-2.5, le=2.5, description="rectangle centre ahead of base link (m)"
+    )
 
     def to_footprint(self) -> Footprint:
         return Footprint(self.length, self.width, self.base_link_offset)

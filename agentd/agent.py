@@ -1,0 +1,282 @@
+"""``decide(observation, memory) -> (command, memory)``: one robot's bi-level step.
+
+This is the only place where the navigation method lives. It is deterministic and does no I/O:
+everything a robot knows at time t is in the :class:`Observation` (its own state, what it observed
+of the others, its goal, its static spec and the static world), and everything it must remember
+between cycles is in the returned :class:`Memory` value. The simulator, the daemon and the tests
+all call this same function.
+
+One cycle:
+
+1. global plan: A* on the navigation graph (replanned only when the goal changes or the robot
+   strays more than ``max_plan_deviation`` from the plan);
+2. pure-pursuit carrot on the plan;
+3. top level: the priority policy of the named planner gives a speed cap (``only-local``: none);
+4. bottom level: constant-curvature arc rollouts against walls and other robots, scored by the
+   named critics; turn in place where the kinematics allow; the 1-D time-optimal speed controller
+   under the (σ-constrained) speed limit; halt when no arc is free.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from agentd.core.config import RobotConfig
+from agentd.core.geometry import to_body
+from agentd.core.types import Command, Footprint, KinematicModel, Limits, RobotState
+from agentd.planner.arcs import Body, rollout, sample_curvatures
+from agentd.planner.carrot import carrot, closest_segment
+from agentd.planner.critics import score
+from agentd.planner.obstacles import WallCloud, robots_points
+from agentd.planner.speed import stopping_distance, time_optimal_speed
+
+
+@dataclass(frozen=True)
+class WorldModel:
+    """The static world a robot plans in: walls (M, 4) and their point cloud, the navigation graph,
+    and the conflict zones (map frame, metres)."""
+
+    name: str
+    walls: np.ndarray
+    cloud: WallCloud
+    graph: Any  # agentd.world.NavGraph
+    zones: tuple[Any, ...] = ()
+
+    @classmethod
+    def from_map(cls, mapdata: Any, zones: tuple[Any, ...] = (), spacing: float = 0.05) -> WorldModel:
+        return cls(
+            mapdata.name, mapdata.walls, WallCloud.from_segments(mapdata.walls, spacing), mapdata.graph, zones
+        )
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A robot's static description: its config and what is derived from it once."""
+
+    robot_id: str
+    config: RobotConfig
+    planner: str = "only-local"
+    footprint: Footprint = field(init=False)
+    limits: Limits = field(init=False)
+    body: Body = field(init=False)
+    curvatures: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        fp = self.config.footprint_obj()
+        lim = self.config.limits_obj()
+        object.__setattr__(self, "footprint", fp)
+        object.__setattr__(self, "limits", lim)
+        object.__setattr__(self, "body", Body(fp.front, fp.rear, fp.half_width))
+        curv = sample_curvatures(lim.max_curvature, self.config.planner.num_arcs)
+        curv.setflags(write=False)
+        object.__setattr__(self, "curvatures", curv)
+
+    @property
+    def model(self) -> KinematicModel:
+        return self.config.kinematics.model
+
+    @property
+    def can_turn_in_place(self) -> bool:
+        return self.model is not KinematicModel.ACKERMANN
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What robot ``own.robot_id`` knows at time ``t`` (s).
+
+    ``own``: its own localized state (map frame pose, body-frame twist). ``others``: the latest
+    observed states of the other robots (possibly late, noisy or stale). ``goal``: (x, y) in the map
+    frame, or None to stand still. ``dt``: the control period (s).
+    """
+
+    t: float
+    own: RobotState
+    others: tuple[RobotState, ...]
+    goal: tuple[float, float] | None
+    spec: RobotSpec
+    world: WorldModel
+    dt: float = 0.025
+
+
+@dataclass(frozen=True)
+class Memory:
+    """What persists between cycles. ``status`` explains the last command (for logs and diag)."""
+
+    plan: np.ndarray | None = None
+    plan_goal: tuple[float, float] | None = None
+    progress: int = 0
+    turning: bool = False
+    arrived: bool = False
+    status: str = "idle"
+    priority: Any = None  # owned by the planner's priority policy
+    last_curvature: float = 0.0
+
+
+#: A priority policy: (observation, memory, carrot, plan) -> (speed cap m/s, new priority memory).
+PriorityPolicy = Callable[[Observation, Memory], tuple[float, Any]]
+
+
+def _no_priority(obs: Observation, memory: Memory) -> tuple[float, Any]:
+    return math.inf, None
+
+
+PLANNERS: dict[str, PriorityPolicy] = {"only-local": _no_priority}
+
+
+def register_planner(name: str, policy: PriorityPolicy) -> None:
+    """Register a planner: the local planner run under ``policy``'s speed cap."""
+    PLANNERS[name] = policy
+
+
+def _brake(v: float, spec: RobotSpec, dt: float) -> float:
+    return max(0.0, v - spec.limits.max_decel * dt)
+
+
+def _stop_command(obs: Observation) -> Command:
+    """Brake at the deceleration limit, no turning (graph_navigation's Halt)."""
+    return Command(_brake(obs.own.twist.vx, obs.spec, obs.dt), 0.0, 0.0)
+
+
+def _rotate_command(obs: Observation, heading_error: float) -> Command:
+    """Turn in place: 1-D time-optimal control of the heading error under ω and α limits."""
+    lim = obs.spec.limits
+    w_now = obs.own.twist.omega
+    w_des = math.copysign(
+        min(lim.max_omega, math.sqrt(2.0 * lim.max_alpha * abs(heading_error))), heading_error
+    )
+    dw = lim.max_alpha * obs.dt
+    w = min(max(w_des, w_now - dw), w_now + dw)
+    return Command(0.0, 0.0, w)
+
+
+def _obstacle_points(obs: Observation, reach: float) -> np.ndarray:
+    """All obstacle points (map frame) within ``reach`` metres of the robot: walls, then others."""
+    own = obs.own.pose
+    spacing = obs.spec.config.planner.point_spacing
+    horizon = obs.spec.config.planner.prediction_horizon
+    walls = obs.world.cloud.near(own.x, own.y, reach)
+    near = [
+        o
+        for o in obs.others
+        if math.hypot(o.pose.x - own.x, o.pose.y - own.y) - o.footprint.radius - o.twist.speed * horizon
+        <= reach
+    ]
+    if not near:
+        return walls
+    return np.concatenate((walls, robots_points(near, spacing, horizon)))
+
+
+def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
+    """One control cycle: the command for the next period and the memory for the next cycle."""
+    spec = obs.spec
+    pcfg = spec.config.planner
+    own = obs.own
+    if not own.pose.is_finite() or not own.twist.is_finite():
+        return Command(), replace(memory, status="invalid-own-state")
+    if obs.goal is None:
+        return _stop_command(obs), replace(memory, status="no-goal")
+
+    pos = np.array([own.pose.x, own.pose.y])
+    goal = (float(obs.goal[0]), float(obs.goal[1]))
+    if memory.plan_goal != goal:
+        memory = Memory(priority=memory.priority)  # a new goal: forget plan and arrival
+
+    dist_goal = math.hypot(goal[0] - pos[0], goal[1] - pos[1])
+    if memory.arrived or dist_goal <= pcfg.goal_tolerance:
+        _, prio = PLANNERS[spec.planner](obs, replace(memory, arrived=True))
+        return _stop_command(obs), replace(
+            memory, arrived=True, plan_goal=goal, status="arrived", priority=prio
+        )
+
+    # 1. global plan
+    plan, progress = memory.plan, memory.progress
+    if plan is not None:
+        progress, _, deviation = closest_segment(plan, pos, min(progress, max(len(plan) - 2, 0)))
+        if deviation > pcfg.max_plan_deviation:
+            plan = None
+    if plan is None:
+        try:
+            plan = obs.world.graph.plan(pos, np.array(goal))
+        except ValueError:  # NoPathError is a MapError is a ValueError
+            return _stop_command(obs), replace(memory, plan=None, plan_goal=goal, status="no-path")
+        plan.setflags(write=False)
+        progress = 0
+
+    # 2. carrot
+    target_map, progress = carrot(plan, pos, pcfg.carrot_dist, progress)
+    memory = replace(memory, plan=plan, plan_goal=goal, progress=progress)
+
+    # 3. top level: speed cap from the priority policy
+    cap, prio = PLANNERS[spec.planner](obs, memory)
+    memory = replace(memory, priority=prio)
+
+    # 4. bottom level
+    th = own.pose.theta
+    target = to_body(target_map[None, :], own.pose.x, own.pose.y, th)[0]
+    bearing = math.atan2(target[1], target[0])
+    v = max(own.twist.vx, 0.0)
+    lim = spec.limits
+    # the longest arc is capped near the carrot (≤ π/2·|target| on a quarter circle) or at the
+    # stopping distance; points beyond it plus the body's reach cannot matter
+    longest = min(pcfg.max_free_path, max(1.6 * math.hypot(target[0], target[1]), 0.0))
+    longest = max(longest, stopping_distance(v, lim.max_decel))
+    reach = longest + spec.footprint.radius + pcfg.obstacle_margin + pcfg.max_clearance
+    pts_map = _obstacle_points(obs, reach)
+    pts = to_body(pts_map, own.pose.x, own.pose.y, th) if len(pts_map) else np.zeros((0, 2))
+
+    if spec.can_turn_in_place:
+        fov = math.radians(pcfg.local_fov_deg)
+        turning = memory.turning
+        if not turning and abs(bearing) > fov:
+            turning = True
+        elif turning and abs(bearing) < math.radians(10.0):
+            turning = False
+        if turning:
+            if v > 0.1:
+                return Command(_brake(v, spec, obs.dt), 0.0, 0.0), replace(
+                    memory, turning=True, status="turn-brake"
+                )
+            if _rotation_free(pts, spec):
+                return _rotate_command(obs, bearing), replace(memory, turning=True, status="turn-in-place")
+            return _stop_command(obs), replace(memory, turning=True, status="turn-blocked")
+        memory = replace(memory, turning=False)
+
+    stop_d = stopping_distance(v, lim.max_decel)
+    ro = rollout(
+        spec.curvatures,
+        pts,
+        spec.body,
+        pcfg.obstacle_margin,
+        target,
+        pcfg.max_free_path,
+        pcfg.max_clearance,
+        stop_d,
+    )
+    weights = pcfg.weights.model_dump()
+    scored = score(ro, target, weights)
+    best = int(np.argmin(scored.total))
+    if not math.isfinite(scored.total[best]):
+        # no free arc: halt; a robot that can turn in place turns toward the carrot if it is safe
+        if spec.can_turn_in_place and v <= 0.1 and abs(bearing) > 0.2 and _rotation_free(pts, spec):
+            return _rotate_command(obs, bearing), replace(memory, status="blocked-turn")
+        return _stop_command(obs), replace(memory, status="blocked")
+
+    c = float(ro.curvature[best])
+    v_max = min(lim.max_speed, cap, obs.world.graph.max_speed_near(pos))
+    if abs(c) > 1e-9:
+        v_max = min(v_max, lim.max_omega / abs(c))
+    v_cmd = time_optimal_speed(v, float(ro.length[best]), v_max, lim.max_accel, lim.max_decel, obs.dt)
+    return Command(v_cmd, 0.0, v_cmd * c), replace(memory, status="goto", last_curvature=c)
+
+
+def _rotation_free(pts: np.ndarray, spec: RobotSpec) -> bool:
+    """True if no obstacle point lies in the disc the footprint sweeps turning in place (body frame)."""
+    if pts.size == 0:
+        return True
+    r = spec.footprint.radius + 0.02
+    return bool(np.min(pts[:, 0] ** 2 + pts[:, 1] ** 2) > r * r)

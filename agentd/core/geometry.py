@@ -1,0 +1,63 @@
+"""Small, vectorized planar geometry helpers (map frame unless stated otherwise)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap an angle (rad) to (−π, π]."""
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def to_body(points: np.ndarray, x: float, y: float, theta: float) -> np.ndarray:
+    """Map-frame points (n, 2) → body frame of a robot at pose (x, y, θ)."""
+    c, s = math.cos(theta), math.sin(theta)
+    dx = points[:, 0] - x
+    dy = points[:, 1] - y
+    return np.column_stack((c * dx + s * dy, -s * dx + c * dy))
+
+
+def to_map(points: np.ndarray, x: float, y: float, theta: float) -> np.ndarray:
+    """Body-frame points (n, 2) of a robot at pose (x, y, θ) → map frame."""
+    c, s = math.cos(theta), math.sin(theta)
+    px = points[:, 0]
+    py = points[:, 1]
+    return np.column_stack((x + c * px - s * py, y + s * px + c * py))
+
+
+def sample_segments(segments: np.ndarray, spacing: float) -> np.ndarray:
+    """Points every ``spacing`` metres (or closer) along segments (M, 4), endpoints included, (n, 2)."""
+    if len(segments) == 0:
+        return np.zeros((0, 2))
+    p0 = segments[:, 0:2]
+    p1 = segments[:, 2:4]
+    length = np.hypot(*(p1 - p0).T)
+    counts = np.maximum(1, np.ceil(length / spacing).astype(int))
+    seg_idx = np.repeat(np.arange(len(segments)), counts + 1)
+    starts = np.concatenate(([0], np.cumsum(counts + 1)[:-1]))
+    local = np.arange(seg_idx.size) - np.repeat(starts, counts + 1)
+    t = local / np.repeat(counts, counts + 1)
+    return p0[seg_idx] + (p1 - p0)[seg_idx] * t[:, None]
+
+
+def rectangle_outline(length: float, width: float, offset: float, spacing: float) -> np.ndarray:
+    """Points along the outline of a body-frame rectangle centred ``offset`` ahead of the origin, (n, 2)."""
+    f, r, w = length / 2 + offset, -length / 2 + offset, width / 2
+    corners = np.array([[f, w], [r, w], [r, -w], [f, -w], [f, w]])
+    segs = np.column_stack((corners[:-1], corners[1:]))
+    pts = sample_segments(segs, spacing)
+    return np.unique(np.round(pts, 9), axis=0)
+
+
+def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """Distance (m) from each point (n, 2) to each segment (M, 4), shape (n, M)."""
+    p0 = segments[None, :, 0:2]
+    d = segments[None, :, 2:4] - p0
+    rel = points[:, None, :] - p0
+    dd = np.einsum("nmk,nmk->nm", d * np.ones_like(rel), d * np.ones_like(rel))
+    t = np.clip(np.einsum("nmk,nmk->nm", rel, d * np.ones_like(rel)) / np.maximum(dd, 1e-18), 0.0, 1.0)
+    closest = p0 + t[..., None] * d
+    return np.hypot(*(points[:, None, :] - closest).transpose(2, 0, 1))

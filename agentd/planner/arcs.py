@@ -1,0 +1,256 @@
+"""Constant-curvature arc rollouts: free path length and clearance of a rectangular robot.
+
+All geometry is in the robot's **body frame** (x forward, y left, metres). An arc of curvature c
+(1/m, positive = left turn) starts at the base link heading along +x; its turning centre is
+(0, 1/c). The robot is a rectangle from ``rear`` to ``front`` along x and ±``half_width`` along y,
+already inflated by the obstacle margin. Obstacles are points (wall samples and samples of other
+robots' outlines).
+
+Free path length (graph_navigation's CheckObstacles, without its quirks):
+
+* straight arc: min over points ahead with |y| ≤ w of (x − front);
+* curved arc, radius R = 1/|c|, in the mirrored frame where every turn is a left turn: a point at
+  distance ρ from the centre and angle θ (from the start radial) is first touched by the inner side
+  (ρ < r2 = hypot(front, R − w)) at angular offset α = acos((R − w)/ρ), or by the front edge at
+  α = asin(front/ρ); the arc length to contact is R·(θ − α). Points with ρ outside
+  [max(0, R − w), hypot(front, R + w)] are never swept. Points that lie beside the body (θ < α)
+  are never hit moving forward and are ignored (graph_navigation blocks the arc on them).
+* points behind the base link (x < 0) are ignored, as in graph_navigation; a point inside the
+  un-inflated body is a collision now and blocks every arc; a point inside only the margin band
+  is ignored for free path (so the robot can still drive away); clearance, measured from the
+  physical footprint, is then below the margin.
+
+Clearance is measured from the footprint's side, not from the centreline: for a curved arc the
+min over points swept by the arc's angular range of |ρ − R| − w, for a straight arc |y| − w over
+points with 0 ≤ x ≤ length + front. Both are clamped to [0, max_clearance].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+STRAIGHT_EPS = 1e-5  # |c| below this is a straight arc (1/m)
+
+
+def sample_curvatures(max_curvature: float, n: int) -> np.ndarray:
+    """``n`` curvatures evenly spaced in [−max_curvature, max_curvature] (1/m); n odd includes 0."""
+    return np.linspace(-max_curvature, max_curvature, n)
+
+
+@dataclass(frozen=True, slots=True)
+class Body:
+    """A rectangular body in the body frame (m): x ∈ [rear, front], y ∈ [−half_width, half_width]."""
+
+    front: float
+    rear: float
+    half_width: float
+
+    def inflate(self, margin: float) -> Body:
+        return Body(self.front + margin, self.rear - margin, self.half_width + margin)
+
+
+@dataclass(frozen=True, slots=True)
+class Rollouts:
+    """Per-arc results, each shape (K,)."""
+
+    curvature: np.ndarray
+    length: np.ndarray  # usable arc length (m): min(cap, free path); 0 = blocked
+    free_path: np.ndarray  # obstacle-limited length before the cap (m), ≤ max_free_path
+    clearance: np.ndarray  # (m), [0, max_clearance]
+    end: np.ndarray  # (K, 2) endpoint after `length` (m)
+    end_heading: np.ndarray  # heading change at the endpoint (rad)
+    collision_now: bool  # an obstacle point is inside the physical footprint
+
+
+def arc_points(curvature: np.ndarray, length: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Endpoints (K, 2) and heading changes (K,) of arcs of the given curvature and length."""
+    a = curvature * length
+    small = np.abs(curvature) < STRAIGHT_EPS
+    safe_c = np.where(small, 1.0, curvature)
+    x = np.where(small, length, np.sin(a) / safe_c)
+    y = np.where(small, 0.0, (1.0 - np.cos(a)) / safe_c)
+    return np.column_stack((x, y)), a
+
+
+@dataclass(frozen=True, slots=True)
+class _Polar:
+    """Obstacle points about each curved arc's centre, in the mirrored (left-turn) frame, (Kc, n)."""
+
+    big_r: np.ndarray  # (Kc, 1) turning radius (m)
+    rho: np.ndarray  # distance from the centre (m)
+    theta: np.ndarray  # angle from the start radial (rad), in [0, π] for x ≥ 0
+
+
+def _polar(curvature: np.ndarray, px: np.ndarray, py: np.ndarray) -> _Polar:
+    big_r = 1.0 / np.abs(curvature)[:, None]
+    dy = big_r - np.sign(curvature)[:, None] * py[None, :]
+    xx = np.broadcast_to(px[None, :], dy.shape)
+    return _Polar(big_r, np.hypot(xx, dy), np.arctan2(xx, dy))
+
+
+def _curved_free_path(pol: _Polar, ahead: np.ndarray, body: Body) -> np.ndarray:
+    """Free path (m) per curved arc, inf where nothing is hit; ``ahead`` masks points with x ≥ 0."""
+    f, w = body.front, body.half_width
+    big_r, rho, theta = pol.big_r, pol.rho, pol.theta
+    r_in = big_r - w
+    r2 = np.hypot(f, r_in)
+    r3 = np.hypot(f, big_r + w)
+    swept = ahead[None, :] & (rho >= np.maximum(0.0, r_in)) & (rho <= r3)
+    safe_rho = np.maximum(rho, 1e-12)
+    ratio = np.abs(r_in) / safe_rho
+    alpha_side = np.arccos(np.minimum(ratio, 1.0))
+    alpha_side = np.where(r_in > 0, alpha_side, np.pi - alpha_side)  # π/2 + acos((w−R)/ρ) = π − acos(..)
+    alpha_front = np.arcsin(np.minimum(f / safe_rho, 1.0))
+    alpha = np.where(rho < r2, alpha_side, alpha_front)
+    dtheta = theta - alpha
+    dist = np.where(swept & (dtheta >= 0.0), big_r * dtheta, np.inf)
+    return dist.min(axis=1)
+
+
+def _straight_free_path(px: np.ndarray, py: np.ndarray, body: Body) -> float:
+    hit = (np.abs(py) <= body.half_width) & (px >= body.front)
+    return float(np.min(px[hit] - body.front)) if hit.any() else np.inf
+
+
+def _curved_clearance(pol: _Polar, length: np.ndarray, body: Body) -> np.ndarray:
+    # angular span swept by the body: from the start radial to the end of the arc plus the front
+    theta_end = (length[:, None] + body.front) / pol.big_r
+    inside = (pol.theta >= 0.0) & (pol.theta <= theta_end)
+    return np.where(inside, np.abs(pol.rho - pol.big_r), np.inf).min(axis=1) - body.half_width
+
+
+def _straight_clearance(px: np.ndarray, py: np.ndarray, length: np.ndarray, body: Body) -> np.ndarray:
+    inside = (px[None, :] >= 0.0) & (px[None, :] <= length[:, None] + body.front)
+    return np.where(inside, np.abs(py)[None, :], np.inf).min(axis=1) - body.half_width
+
+
+def free_path_lengths(curvature: np.ndarray, pts: np.ndarray, body: Body, max_len: float) -> np.ndarray:
+    """Free path length (m) of each arc (K,) against obstacle points (n, 2), capped at ``max_len``.
+
+    ``body`` is the inflated body. Points inside it must already be removed (see module docs).
+    """
+    out = np.full(curvature.size, float(max_len))
+    if pts.size == 0:
+        return out
+    px, py = pts[:, 0], pts[:, 1]
+    ahead = px >= 0.0
+    straight = np.abs(curvature) < STRAIGHT_EPS
+    if straight.any():
+        out[straight] = min(max_len, _straight_free_path(px[ahead], py[ahead], body))
+    if (~straight).any():
+        pol = _polar(curvature[~straight], px, py)
+        out[~straight] = np.minimum(max_len, _curved_free_path(pol, ahead, body))
+    return out
+
+
+def clearances(
+    curvature: np.ndarray, length: np.ndarray, pts: np.ndarray, body: Body, max_clearance: float
+) -> np.ndarray:
+    """Clearance (m) of each arc from the footprint's sides to the nearest point it passes, (K,)."""
+    out = np.full(curvature.size, float(max_clearance))
+    if pts.size == 0:
+        return out
+    px, py = pts[:, 0], pts[:, 1]
+    straight = np.abs(curvature) < STRAIGHT_EPS
+    if straight.any():
+        out[straight] = _straight_clearance(px, py, length[straight], body)
+    if (~straight).any():
+        pol = _polar(curvature[~straight], px, py)
+        out[~straight] = _curved_clearance(pol, length[~straight], body)
+    return np.clip(out, 0.0, max_clearance)
+
+
+def _outside_mask(pts: np.ndarray, body: Body, margin: float) -> np.ndarray:
+    infl = body.inflate(margin)
+    px, py = pts[:, 0], np.abs(pts[:, 1])
+    return ~((px > infl.rear) & (px < infl.front) & (py < infl.half_width))
+
+
+def split_inside(pts: np.ndarray, body: Body, margin: float) -> tuple[np.ndarray, bool, bool]:
+    """Remove points inside the inflated body; report (kept points, any inside the margin band,
+    any inside the physical footprint)."""
+    if pts.size == 0:
+        return pts, False, False
+    px = pts[:, 0]
+    py = np.abs(pts[:, 1])
+    infl = body.inflate(margin)
+    in_infl = (px > infl.rear) & (px < infl.front) & (py < infl.half_width)
+    if not in_infl.any():
+        return pts, False, False
+    in_phys = (px > body.rear) & (px < body.front) & (py < body.half_width)
+    return pts[~in_infl], True, bool(in_phys.any())
+
+
+def rollout(
+    curvature: np.ndarray,
+    pts: np.ndarray,
+    body: Body,
+    margin: float,
+    target: np.ndarray,
+    max_free_path: float,
+    max_clearance: float,
+    stopping_distance: float,
+) -> Rollouts:
+    """Score-ready rollouts of every arc against obstacle points (body frame).
+
+    Each arc is first capped at the point nearest the ``target`` (the carrot, body frame), at a
+    quarter circle and at ``max_free_path``, but never below the ``stopping_distance``; then cut at
+    the free path. An arc whose free path is shorter than the stopping distance is blocked (length 0).
+    """
+    _, _in_band, in_body = split_inside(pts, body, margin)
+    # the hot path runs in float32 (body-frame coordinates are within metres of the robot, so the
+    # error is ~1e-6 m) because numpy's float32 transcendental kernels are ~4x faster
+    curvature_in = curvature
+    curvature = curvature.astype(np.float32)
+    pts = pts.astype(np.float32)
+    # only points ahead of the base link can be hit or passed by a forward arc
+    pts = pts[pts[:, 0] >= 0.0] if pts.size else pts
+    keep_mask = _outside_mask(pts, body, margin) if pts.size else np.zeros(0, dtype=bool)
+    kept = pts[keep_mask]
+    infl = body.inflate(margin)
+    straight = np.abs(curvature) < STRAIGHT_EPS
+    curved = ~straight
+    fpl = np.full(curvature.size, float(max_free_path))
+    clear = np.full(curvature.size, float(max_clearance))
+    px, py = pts[:, 0], pts[:, 1]  # all points, for clearance (from the physical body)
+    kx, ky = kept[:, 0], kept[:, 1]  # points outside the inflated body, for free path
+    k_ahead = kx >= 0.0
+    pol = _polar(curvature[curved], px, py) if curved.any() and pts.size else None
+    if pts.size and straight.any():
+        fpl[straight] = min(max_free_path, _straight_free_path(kx[k_ahead], ky[k_ahead], infl))
+    if pol is not None and kept.size:
+        # the kept points are the rows of `pts` outside the inflated body: reuse their polar coordinates
+        sub = _Polar(pol.big_r, pol.rho[:, keep_mask], pol.theta[:, keep_mask])
+        fpl[curved] = np.minimum(max_free_path, _curved_free_path(sub, k_ahead, infl))
+
+    # target-limited cap (graph_navigation's SetMaxPathLength)
+    safe_c = np.where(straight, 1.0, curvature)
+    big_r = 1.0 / np.abs(safe_c)
+    # angle of the arc point nearest the target, about the centre from the start radial (mirrored
+    # so that every arc turns left)
+    ty = np.sign(safe_c) * target[1]
+    phi_t = np.arctan2(target[0], big_r - ty)
+    phi_t = np.where(phi_t < 0, phi_t + 2 * np.pi, phi_t)
+    cap = np.where(
+        straight,
+        max(float(target[0]), 0.0),
+        np.minimum(np.minimum(phi_t, np.pi / 2) * big_r, max_free_path),
+    )
+    cap = np.minimum(np.maximum(cap, stopping_distance), max_free_path)
+    length = np.minimum(cap, fpl)
+    length = np.where(fpl < stopping_distance, 0.0, length)
+    if in_body:
+        length = np.zeros_like(length)
+    if pts.size:
+        if straight.any():
+            clear[straight] = _straight_clearance(px, py, length[straight], body)
+        if pol is not None:
+            clear[curved] = _curved_clearance(pol, length[curved], body)
+        clear = np.clip(clear, 0.0, max_clearance)
+    length = length.astype(np.float64)
+    end, heading = arc_points(curvature_in, length)
+    return Rollouts(
+        curvature_in, length, fpl.astype(np.float64), clear.astype(np.float64), end, heading, in_body
+    )

@@ -1,0 +1,60 @@
+"""Pure-pursuit carrot on the global path (map frame, metres).
+
+The carrot is the point where the circle of radius ``carrot_dist`` around the robot leaves the
+path, searched forward from the path segment closest to the robot. The search starts no earlier
+than ``from_segment`` (the progress remembered from the last cycle), so a path that doubles back
+near itself never pulls the carrot backwards.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def closest_segment(path: np.ndarray, p: np.ndarray, from_segment: int = 0) -> tuple[int, np.ndarray, float]:
+    """Index of the path segment nearest ``p`` (at or after ``from_segment``), the nearest point on it,
+    and the distance to it (m). A one-point path is a single degenerate segment."""
+    if len(path) == 1:
+        return 0, path[0].copy(), float(np.hypot(*(path[0] - p)))
+    a = path[from_segment:-1]
+    d = path[from_segment + 1 :] - a
+    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-18)
+    t = np.clip(np.einsum("ij,ij->i", p - a, d) / dd, 0.0, 1.0)
+    q = a + t[:, None] * d
+    dist = np.hypot(*(q - p).T)
+    k = int(np.argmin(dist))
+    return from_segment + k, q[k], float(dist[k])
+
+
+def carrot(
+    path: np.ndarray, p: np.ndarray, carrot_dist: float, from_segment: int = 0
+) -> tuple[np.ndarray, int]:
+    """The carrot (2,) in the map frame and the index of the closest segment (the new progress).
+
+    * If the goal (last path point) is within ``carrot_dist``: the goal.
+    * If the robot is farther than ``carrot_dist`` from the path: its projection onto the path.
+    * Otherwise the circle–path intersection on the first segment that leaves the circle.
+    """
+    seg, proj, dist = closest_segment(path, p, from_segment)
+    goal = path[-1]
+    if math.hypot(goal[0] - p[0], goal[1] - p[1]) <= carrot_dist:
+        return goal.copy(), seg
+    if dist >= carrot_dist:
+        return proj, seg
+    verts = path[seg + 1 :]
+    outside = np.hypot(*(verts - p).T) > carrot_dist
+    if not outside.any():
+        return goal.copy(), seg
+    k = seg + 1 + int(np.argmax(outside))  # first vertex outside the circle
+    a = path[k - 1] if k - 1 > seg else proj
+    b = path[k]
+    d = b - a
+    f = a - p
+    qa = float(d @ d)
+    qb = 2.0 * float(f @ d)
+    qc = float(f @ f) - carrot_dist**2
+    disc = max(qb * qb - 4 * qa * qc, 0.0)
+    t = (-qb + math.sqrt(disc)) / (2 * qa) if qa > 1e-18 else 1.0
+    return a + min(max(t, 0.0), 1.0) * d, seg

@@ -1,0 +1,184 @@
+"""Lockstep simulator: every robot runs ``decide`` once per period ``dt`` on what it observes.
+
+Each step, for every robot that has not stopped for good:
+
+1. it observes itself exactly (its own localization) and the others through the sensing model
+   (by default one cycle late, as over the network; options add Gaussian noise, more latency and
+   dropped observations — a dropped observation leaves the last received one in place);
+2. it calls :func:`agentd.agent.decide` with its memory;
+3. the command is limited and integrated by the robot's kinematic model (``agentd.sim.kinematics``).
+
+Robots that arrived (within the success radius of their goal) stay on the map, parked and
+visible. The episode ends when every robot has arrived, at the time limit, or in a deadlock
+(every robot not yet arrived moved less than 0.25 m over the last 2.5 s). Everything random is
+drawn from one seeded generator, so the same seed gives the same episode.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from agentd.agent import Memory, Observation, RobotSpec, WorldModel, decide
+from agentd.core.types import Pose, RobotState, Twist
+from agentd.sim.kinematics import KinematicState, step
+from agentd.sim.record import EpisodeRecord
+
+DT = 0.025
+DEADLOCK_WINDOW_S = 2.5
+DEADLOCK_MOTION_M = 0.25
+
+
+@dataclass(frozen=True)
+class SensingModel:
+    """How a robot sees the others. ``latency_steps`` ≥ 1 (1 = one cycle late, the default);
+    ``noise_pos`` (m) and ``noise_theta`` (rad) are Gaussian standard deviations on observed poses,
+    ``noise_vel`` (m/s) on observed speeds; ``drop_prob`` ∈ [0, 1) drops an observation."""
+
+    latency_steps: int = 1
+    noise_pos: float = 0.0
+    noise_theta: float = 0.0
+    noise_vel: float = 0.0
+    drop_prob: float = 0.0
+
+    @classmethod
+    def named(cls, name: str, dt: float = DT) -> SensingModel:
+        """``default`` or ``faulty`` (2 cm noise, 100 ms latency, 5 % drops)."""
+        if name == "default":
+            return cls()
+        if name == "faulty":
+            return cls(
+                latency_steps=max(1, round(0.1 / dt)),
+                noise_pos=0.02,
+                noise_theta=0.02,
+                noise_vel=0.02,
+                drop_prob=0.05,
+            )
+        raise ValueError(f"unknown sensing model {name!r}; known: default, faulty")
+
+    @property
+    def noisy(self) -> bool:
+        return self.noise_pos > 0 or self.noise_theta > 0 or self.noise_vel > 0 or self.drop_prob > 0
+
+
+@dataclass(frozen=True)
+class SimRobot:
+    """One robot of an episode: its spec, start pose (map frame) and goal (x, y)."""
+
+    spec: RobotSpec
+    start: Pose
+    goal: tuple[float, float]
+
+
+def _state(spec: RobotSpec, ks: KinematicState, t: float) -> RobotState:
+    return RobotState(spec.robot_id, ks.pose, ks.twist, spec.footprint, spec.limits.max_speed, stamp=t)
+
+
+def _perceive(s: RobotState, sensing: SensingModel, rng: np.random.Generator) -> RobotState:
+    p = s.pose
+    nx, ny, nt, nv = rng.normal(0.0, 1.0, 4)
+    pose = Pose(
+        p.x + nx * sensing.noise_pos, p.y + ny * sensing.noise_pos, p.theta + nt * sensing.noise_theta
+    )
+    tw = Twist(s.twist.vx + nv * sensing.noise_vel, s.twist.vy, s.twist.omega)
+    return replace(s, pose=pose, twist=tw)
+
+
+def simulate(
+    world: WorldModel,
+    robots: list[SimRobot],
+    *,
+    time_limit: float = 75.0,
+    dt: float = DT,
+    sensing: SensingModel | None = None,
+    seed: int | np.random.SeedSequence = 0,
+    success_radius: float = 0.5,
+    gap_line: tuple[tuple[float, float], tuple[float, float]] | None = None,
+    gap_width: float | None = None,
+    record_timing: bool = True,
+) -> EpisodeRecord:
+    """Run one episode and return its record (see :class:`EpisodeRecord`)."""
+    sensing = sensing or SensingModel()
+    if sensing.latency_steps < 1:
+        raise ValueError("latency_steps must be ≥ 1 (robots see each other at least one cycle late)")
+    rng = np.random.default_rng(seed)
+    n = len(robots)
+    n_steps = math.ceil(time_limit / dt - 1e-9)
+    ks = [KinematicState(r.start, Twist()) for r in robots]
+    mem = [Memory() for _ in robots]
+    goals = np.array([r.goal for r in robots], dtype=float).reshape(n, 2)
+    poses = np.zeros((n_steps + 1, n, 3))
+    speeds = np.zeros((n_steps + 1, n))
+    decide_ms = np.full((n_steps, n), np.nan)
+    sigma_views: list[list[dict]] = []
+    poses[0] = [(k.pose.x, k.pose.y, k.pose.theta) for k in ks]
+    # history of true states for latency; views[i][j] = what robot i last received of robot j
+    history: list[list[RobotState]] = [[_state(r.spec, k, 0.0) for r, k in zip(robots, ks, strict=True)]]
+    views: list[list[RobotState | None]] = [[None] * n for _ in range(n)]
+    arrived = np.zeros(n, dtype=bool)
+    window = round(DEADLOCK_WINDOW_S / dt)
+    moved = np.zeros((0, n))
+    ended_by = "time_limit"
+    last = 0
+    any_sigma = False
+    for t_idx in range(n_steps):
+        t = t_idx * dt
+        now_states = history[-1]
+        delayed = history[max(0, len(history) - 1 - sensing.latency_steps)] if t_idx > 0 else history[0]
+        cmds = []
+        step_views: list[dict] = []
+        for i, r in enumerate(robots):
+            for j in range(n):
+                if j == i:
+                    continue
+                if views[i][j] is None or not (sensing.drop_prob > 0 and rng.random() < sensing.drop_prob):
+                    views[i][j] = _perceive(delayed[j], sensing, rng) if sensing.noisy else delayed[j]
+            others = tuple(v for j, v in enumerate(views[i]) if j != i and v is not None)
+            obs = Observation(t, now_states[i], others, r.goal, r.spec, world, dt)
+            t0 = time.perf_counter()
+            cmd, mem[i] = decide(obs, mem[i])
+            if record_timing:
+                decide_ms[t_idx, i] = (time.perf_counter() - t0) * 1e3
+            cmds.append(cmd)
+            sv = getattr(mem[i].priority, "sigma_views", None)
+            if sv is not None:
+                any_sigma = True
+            step_views.append(dict(sv) if sv else {})
+        sigma_views.append(step_views)
+        for i, r in enumerate(robots):
+            ks[i] = step(ks[i], cmds[i], r.spec.limits, r.spec.model, dt)
+        poses[t_idx + 1] = [(k.pose.x, k.pose.y, k.pose.theta) for k in ks]
+        speeds[t_idx + 1] = [k.twist.speed for k in ks]
+        history.append([_state(r.spec, k, t + dt) for r, k in zip(robots, ks, strict=True)])
+        if len(history) > sensing.latency_steps + 2:
+            history.pop(0)
+        arrived |= np.hypot(*(poses[t_idx + 1, :, :2] - goals).T) < success_radius
+        last = t_idx + 1
+        step_move = np.hypot(*(poses[t_idx + 1, :, :2] - poses[t_idx, :, :2]).T)
+        moved = np.vstack((moved[-(window - 1) :], step_move)) if window > 1 else step_move[None]
+        if arrived.all():
+            ended_by = "all_arrived"
+            break
+        if len(moved) >= window and np.all(moved[:, ~arrived].sum(axis=0) < DEADLOCK_MOTION_M):
+            ended_by = "deadlock"
+            break
+    return EpisodeRecord(
+        dt=dt,
+        robot_ids=[r.spec.robot_id for r in robots],
+        footprints=[r.spec.footprint for r in robots],
+        goals=goals,
+        poses=poses[: last + 1],
+        speeds=speeds[: last + 1],
+        walls=world.walls,
+        time_limit=time_limit,
+        ended_by=ended_by,
+        decide_ms=decide_ms[:last] if record_timing else None,
+        sigma_views=sigma_views if any_sigma else [],
+        gap_line=gap_line,
+        gap_width=gap_width,
+        success_radius=success_radius,
+        max_speeds=np.array([r.spec.limits.max_speed for r in robots]),
+    )
