@@ -31,6 +31,8 @@ class EpisodeRecord:
     * ``gap_line`` two points (m) of the bottleneck line and ``gap_width`` z (m), for ``flow_rate``
       (None when the scenario has no gap).
     * ``ended_by``: ``"all_arrived"``, ``"time_limit"`` or ``"deadlock"``.
+    * ``overruns``: share (0–1) of control cycles whose work ended after their deadline, filled by
+      the real-time daemon harness; None in the simulator (lockstep, no deadlines).
     """
 
     dt: float
@@ -48,6 +50,7 @@ class EpisodeRecord:
     gap_width: float | None = None
     success_radius: float = 0.5
     max_speeds: np.ndarray | None = None  # (N,) configured max speed per robot (m/s)
+    overruns: float | None = None  # share of daemon cycles past their deadline (0–1); None in the sim
 
     @property
     def n_robots(self) -> int:
