@@ -1,0 +1,869 @@
+"""Scenarios: ``<name>.scenario.yaml`` files (format: ``maps/README.md``) and sampling trials from them.
+
+A scenario names a map (walls + navigation graph), its conflict zones, the gap used for the flow-rate
+metric, the robot kinds that fit, defaults (kind, robot count, time limit, success radius), and where
+robots start and go: either *groups* (flows from a start region to goal region(s), robots dealt to
+the groups round-robin) or an explicit list of *robots*.
+
+All coordinates are metres in the map frame, headings radians (counter-clockwise from +x), arc angles
+degrees, times seconds.
+
+* :func:`load_scenario` reads and validates a scenario (bundled name or path); every problem is a
+  :class:`ScenarioError` naming the file and the key path (``<file>: <key.path>: <message>``).
+* :func:`sample_trial` draws one trial's robots: starts and goals clear of the walls by the robot's
+  circumscribed radius plus its obstacle margin, mutually separated by the sum of both robots' radii
+  and margins plus :data:`SEPARATION_SLACK` (so footprints never overlap, whatever the headings), and
+  reachable: the segment from each point to its projection onto the nearest navigation-graph edge
+  crosses no wall (so the global planner's first and last legs stay in the same room).
+  Deterministic for a given seed.
+* :func:`check_fit` refuses a robot kind whose envelope (width + 2·margin) is not narrower than the
+  scenario's narrowest gap, or that the scenario does not list in ``kinds``.
+* :func:`max_robots` says how many robots of a kind the sampler can place.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from agentd.core.config import ConfigError, RobotConfig, load_robot_config
+from agentd.resources import bundled_map_dir
+from agentd.world import ConflictZone, MapData, MapError, load_map
+
+SCENARIO_SUFFIX = ".scenario.yaml"
+#: Extra centre distance (m) between two robots beyond the sum of their radii and margins.
+SEPARATION_SLACK = 0.1
+#: Rect regions are sampled on a grid this fine (m), coarser for very large rects.
+GRID_STEP = 0.05
+#: Arc regions are sampled this finely along the arc (m).
+ARC_STEP = 0.01
+#: At most this many grid candidates per rect region.
+MAX_RECT_CANDIDATES = 40_000
+#: Random placement attempts before falling back to the deterministic greedy packing.
+RANDOM_ATTEMPTS = 60
+HEADING_RULES = ("zone", "gap", "goal")
+_CHUNK = 2048  # candidate points per vectorised batch (memory bound)
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be loaded or used; the message names the file and the key path."""
+
+
+# ============================================================================================== schema
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class ArcSpec(_Strict):
+    """Points on a circular arc: ``center`` (m), ``radius`` (m), angles (deg, CCW from +x)."""
+
+    center: tuple[float, float]
+    radius: float = Field(gt=0, le=1000, description="m")
+    from_deg: float = Field(ge=-720, le=720, description="deg, CCW from +x")
+    to_deg: float = Field(ge=-720, le=720, description="deg, CCW from +x; ≥ from_deg")
+
+    @model_validator(mode="after")
+    def _check(self) -> ArcSpec:
+        if self.to_deg < self.from_deg:
+            raise ValueError("to_deg must be ≥ from_deg (the arc runs counter-clockwise)")
+        if self.to_deg - self.from_deg > 360:
+            raise ValueError("the arc spans more than 360°")
+        return self
+
+
+class RegionSpec(_Strict):
+    """Where robots start or go: exactly one of ``rect``, ``arc`` or ``points`` (m, map frame)."""
+
+    rect: list[float] | None = Field(None, description="[xmin, ymin, xmax, ymax] (m)")
+    arc: ArcSpec | None = None
+    points: list[list[float]] | None = Field(None, description="[x, y] or [x, y, θ] (m, m, rad)")
+
+    @field_validator("rect")
+    @classmethod
+    def _rect(cls, v: list[float] | None) -> list[float] | None:
+        if v is not None and len(v) != 4:
+            raise ValueError(f"expected [xmin, ymin, xmax, ymax], got {len(v)} numbers")
+        return v
+
+    @field_validator("points")
+    @classmethod
+    def _points(cls, v: list[list[float]] | None) -> list[list[float]] | None:
+        if v is None:
+            return v
+        if not v:
+            raise ValueError("needs at least one point")
+        for i, p in enumerate(v):
+            if len(p) not in (2, 3):
+                raise ValueError(f"point {i}: expected [x, y] or [x, y, θ], got {len(p)} numbers")
+        return v
+
+    @model_validator(mode="after")
+    def _one(self) -> RegionSpec:
+        given = [k for k in ("rect", "arc", "points") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(
+                f"give exactly one of 'rect', 'arc', 'points' (got {', '.join(given) or 'none'})"
+            )
+        if self.rect is not None:
+            xmin, ymin, xmax, ymax = self.rect
+            if xmin > xmax or ymin > ymax:
+                raise ValueError("rect must be [xmin, ymin, xmax, ymax] with xmin ≤ xmax and ymin ≤ ymax")
+        return self
+
+
+class ZoneSpec(_Strict):
+    """A conflict zone: a simple polygon (≥ 3 vertices, m, map frame)."""
+
+    name: str = Field(min_length=1)
+    polygon: list[tuple[float, float]] = Field(min_length=3)
+
+
+class GapSpec(_Strict):
+    """The bottleneck for ``flow_rate``: its width z (m) and the line robots cross (two points, m)."""
+
+    width: float = Field(gt=0, le=100, description="z (m)")
+    line: tuple[tuple[float, float], tuple[float, float]]
+
+    @model_validator(mode="after")
+    def _check(self) -> GapSpec:
+        (x1, y1), (x2, y2) = self.line
+        if math.hypot(x2 - x1, y2 - y1) <= 0:
+            raise ValueError("the gap line's two points coincide")
+        return self
+
+
+class DefaultsSpec(_Strict):
+    """What a run uses unless told otherwise."""
+
+    kind: str | None = Field(None, description="robot kind (default: the first of 'kinds', else jackal)")
+    robots: int = Field(4, ge=1, le=1000, description="robot count")
+    time_limit: float = Field(75.0, gt=0, le=36_000, description="s")
+    success_radius: float = Field(0.5, gt=0, le=100, description="m")
+
+
+class GroupSpec(_Strict):
+    """A flow of robots from a start region to goal region(s)."""
+
+    name: str | None = None
+    start: RegionSpec
+    goal: list[RegionSpec] = Field(min_length=1, description="one region or a list of regions")
+    goal_choice: Literal["own", "other-group"] = "own"
+    heading: str | float | None = Field(
+        None, description="'zone', 'gap', 'goal' or θ (rad); default: zone if any, else gap if any, else goal"
+    )
+
+    @field_validator("goal", mode="before")
+    @classmethod
+    def _wrap(cls, v: Any) -> Any:
+        return [v] if isinstance(v, dict) else v
+
+    @field_validator("heading", mode="before")
+    @classmethod
+    def _heading(cls, v: Any) -> Any:
+        if v is None:
+            return v
+        if isinstance(v, str):
+            if v in HEADING_RULES:
+                return v
+            raise ValueError(f"expected one of {', '.join(HEADING_RULES)} or an angle in rad, got {v!r}")
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise ValueError(
+                f"expected one of {', '.join(HEADING_RULES)} or a finite angle in rad, got {v!r}"
+            )
+        return float(v)
+
+
+class RobotEntry(_Strict):
+    """One explicitly placed robot."""
+
+    kind: str | None = None
+    start: tuple[float, float, float] = Field(description="x, y (m), θ (rad)")
+    goal: tuple[float, float] = Field(description="x, y (m)")
+
+
+class ScenarioSpec(_Strict):
+    """The contents of a ``<name>.scenario.yaml`` file (see ``maps/README.md``)."""
+
+    description: str = ""
+    map: str | None = Field(None, description="bundled map name or path relative to the scenario file")
+    zones: list[ZoneSpec] = Field(default_factory=list)
+    gap: GapSpec | None = None
+    narrowest_passage: float | None = Field(None, gt=0, le=100, description="m")
+    kinds: list[str] | None = Field(None, min_length=1)
+    defaults: DefaultsSpec = DefaultsSpec()
+    goals_clear_of_starts: bool = False
+    groups: list[GroupSpec] | None = Field(None, min_length=1)
+    robots: list[RobotEntry] | None = Field(None, min_length=1)
+
+
+def _format_validation_error(source: str, err: ValidationError) -> str:
+    lines = []
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"]) or "(top level)"
+        msg = e["msg"]
+        if e["type"] == "extra_forbidden":
+            msg = "unknown key"
+        elif e["type"] == "value_error" and "error" in e.get("ctx", {}):
+            msg = str(e["ctx"]["error"])
+        lines.append(f"{source}: {loc}: {msg}")
+    return "\n".join(lines)
+
+
+def _semantic_problems(spec: ScenarioSpec) -> list[tuple[str, str]]:
+    """Cross-key checks pydantic cannot express field by field: ``(key path, message)`` pairs."""
+    out: list[tuple[str, str]] = []
+    if (spec.groups is None) == (spec.robots is None):
+        out.append(("(top level)", "give either 'groups' or 'robots' (exactly one of them)"))
+    seen: set[str] = set()
+    for i, z in enumerate(spec.zones):
+        if z.name in seen:
+            out.append((f"zones.{i}.name", f"duplicate zone name {z.name!r}"))
+        seen.add(z.name)
+    if spec.kinds is not None and spec.defaults.kind is not None and spec.defaults.kind not in spec.kinds:
+        out.append(("defaults.kind", f"{spec.defaults.kind!r} is not one of kinds: {', '.join(spec.kinds)}"))
+    for i, g in enumerate(spec.groups or []):
+        if g.heading == "zone" and not spec.zones:
+            out.append((f"groups.{i}.heading", "'zone' needs at least one entry in 'zones'"))
+        if g.heading == "gap" and spec.gap is None:
+            out.append((f"groups.{i}.heading", "'gap' needs a 'gap'"))
+        if g.goal_choice == "other-group" and len(spec.groups or []) < 2:
+            out.append((f"groups.{i}.goal_choice", "'other-group' needs at least two groups"))
+    return out
+
+
+# ============================================================================================ scenario
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A loaded, validated scenario.
+
+    Attributes:
+        name: scenario name (the file name without ``.scenario.yaml``).
+        path: the scenario file.
+        spec: the validated file contents.
+        vectormap_path: the map's ``.vectormap.txt`` (its ``.navigation.json`` lies beside it).
+        zones: conflict zones (polygons in m, map frame), ``kind`` ``"scenario"``.
+        gap_line: ``(2, 2)`` endpoints (m) of the gap line, or ``None``.
+        gap_width: gap width z (m), or ``None``.
+    """
+
+    name: str
+    path: Path
+    spec: ScenarioSpec
+    vectormap_path: Path
+    zones: tuple[ConflictZone, ...]
+    gap_line: np.ndarray | None
+    gap_width: float | None
+    _cache: dict[Any, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def map_name(self) -> str:
+        return self.vectormap_path.name.removesuffix(".vectormap.txt").removesuffix(".vectormap.json")
+
+    @property
+    def kinds(self) -> tuple[str, ...] | None:
+        """Robot kinds allowed here, or ``None`` for any kind that fits the narrowest passage."""
+        return tuple(self.spec.kinds) if self.spec.kinds is not None else None
+
+    @property
+    def default_kind(self) -> str:
+        if self.spec.defaults.kind is not None:
+            return self.spec.defaults.kind
+        return self.spec.kinds[0] if self.spec.kinds else "jackal"
+
+    @property
+    def default_robots(self) -> int:
+        return self.spec.defaults.robots
+
+    @property
+    def time_limit(self) -> float:
+        """Episode time limit (s)."""
+        return self.spec.defaults.time_limit
+
+    @property
+    def success_radius(self) -> float:
+        """A robot has arrived within this distance (m) of its goal."""
+        return self.spec.defaults.success_radius
+
+    @property
+    def narrowest_passage(self) -> float | None:
+        """The width (m) a robot's envelope must stay below: ``narrowest_passage``, else ``gap.width``."""
+        if self.spec.narrowest_passage is not None:
+            return self.spec.narrowest_passage
+        return self.gap_width
+
+    @property
+    def gap_line_tuple(self) -> tuple[tuple[float, float], tuple[float, float]] | None:
+        """The gap line as plain tuples (m), as the simulator takes it."""
+        if self.gap_line is None:
+            return None
+        (x1, y1), (x2, y2) = self.gap_line.tolist()
+        return ((x1, y1), (x2, y2))
+
+    def map_data(self) -> MapData:
+        """The map (walls + navigation graph), loaded once."""
+        if "map" not in self._cache:
+            try:
+                self._cache["map"] = load_map(self.vectormap_path)
+            except MapError as exc:
+                raise ScenarioError(f"{self.path}: map: {exc}") from exc
+        return self._cache["map"]
+
+    @property
+    def walls(self) -> np.ndarray:
+        """``(M, 4)`` wall segments (m, map frame)."""
+        return self.map_data().walls
+
+
+def list_bundled_scenarios() -> list[str]:
+    """Sorted names of the bundled scenarios (folders ``<name>/`` holding ``<name>.scenario.yaml``)."""
+    root = bundled_map_dir()
+    if not root.is_dir():
+        return []
+    return sorted(d.name for d in root.iterdir() if (d / f"{d.name}{SCENARIO_SUFFIX}").is_file())
+
+
+def _find_vectormap(folder: Path, stem: str) -> Path | None:
+    for suffix in (".vectormap.txt", ".vectormap.json"):
+        if (folder / f"{stem}{suffix}").is_file():
+            return folder / f"{stem}{suffix}"
+    return None
+
+
+def _resolve_map(value: str | None, scenario_path: Path) -> Path:
+    """The ``.vectormap.txt`` the ``map`` key refers to (see maps/README.md)."""
+    here = scenario_path.parent
+    if value is None:
+        stem = scenario_path.name.removesuffix(SCENARIO_SUFFIX)
+        vm = _find_vectormap(here, stem)
+        if vm is None:
+            raise ScenarioError(
+                f"{scenario_path}: map: no 'map' key, and no {stem}.vectormap.txt beside the scenario file"
+            )
+        return vm
+    text = value.strip()
+    plain = bool(text) and "/" not in text and "\\" not in text and not text.startswith(".")
+    if plain:
+        vm = _find_vectormap(bundled_map_dir() / text, text)
+        if vm is not None:
+            return vm
+    p = Path(text).expanduser()
+    if not p.is_absolute():
+        p = here / p
+    if p.is_dir():
+        vm = _find_vectormap(p, p.resolve().name)
+        if vm is not None:
+            return vm
+        raise ScenarioError(f"{scenario_path}: map: folder {p} has no {p.resolve().name}.vectormap.txt")
+    if p.is_file():
+        for suffix in (".vectormap.txt", ".vectormap.json", ".navigation.json", ".navigation.txt"):
+            if p.name.endswith(suffix):
+                stem = p.name.removesuffix(suffix)
+                vm = _find_vectormap(p.parent, stem)
+                if vm is not None:
+                    return vm
+                raise ScenarioError(f"{scenario_path}: map: no {stem}.vectormap.txt beside {p}")
+        raise ScenarioError(f"{scenario_path}: map: {p} is not a .vectormap.txt or .navigation.json file")
+    bundled = ", ".join(sorted(d.parent.name for d in bundled_map_dir().glob("*/*.vectormap.txt")))
+    raise ScenarioError(
+        f"{scenario_path}: map: {value!r} is neither a bundled map ({bundled}) nor a path "
+        f"(relative to {here})"
+    )
+
+
+def _resolve_scenario_path(name_or_path: str | Path) -> Path:
+    if isinstance(name_or_path, Path):
+        p = name_or_path
+    else:
+        text = name_or_path.strip()
+        plain = bool(text) and "/" not in text and "\\" not in text and not text.endswith((".yaml", ".yml"))
+        if plain:
+            bundled = bundled_map_dir() / text / f"{text}{SCENARIO_SUFFIX}"
+            if bundled.is_file():
+                return bundled
+            if not Path(text).exists():
+                names = ", ".join(list_bundled_scenarios()) or "(none)"
+                raise ScenarioError(
+                    f"unknown scenario {text!r}; bundled scenarios: {names} (or give a path to a "
+                    f"{SCENARIO_SUFFIX} file)"
+                )
+        p = Path(text).expanduser()
+    if p.is_dir():
+        inside = p / f"{p.resolve().name}{SCENARIO_SUFFIX}"
+        if inside.is_file():
+            return inside
+        raise ScenarioError(f"{p}: folder holds no {p.resolve().name}{SCENARIO_SUFFIX}")
+    if not p.is_file():
+        names = ", ".join(list_bundled_scenarios()) or "(none)"
+        raise ScenarioError(f"{p}: no such scenario file; bundled scenarios: {names}")
+    return p
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load and validate a scenario: a bundled name (``doorway``), a ``.scenario.yaml`` path, or a
+    folder holding ``<folder name>.scenario.yaml``.
+
+    Raises:
+        ScenarioError: unknown name (lists the bundled scenarios), unreadable or invalid YAML, unknown
+            keys or bad values (``<file>: <key.path>: <message>``), an unresolvable ``map``.
+    """
+    path = _resolve_scenario_path(name_or_path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"{path}: not valid YAML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc}") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{path}: (top level): expected a mapping of keys, got {type(data).__name__}")
+    try:
+        spec = ScenarioSpec.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(_format_validation_error(str(path), exc)) from None
+    problems = _semantic_problems(spec)
+    if problems:
+        raise ScenarioError("\n".join(f"{path}: {loc}: {msg}" for loc, msg in problems))
+    vm = _resolve_map(spec.map, path)
+    try:
+        zones = tuple(
+            ConflictZone(z.name, np.asarray(z.polygon, dtype=float), "scenario") for z in spec.zones
+        )
+    except ValueError as exc:
+        raise ScenarioError(f"{path}: zones: {exc}") from None
+    gap_line = None if spec.gap is None else np.asarray(spec.gap.line, dtype=float)
+    if gap_line is not None:
+        gap_line.setflags(write=False)
+    return Scenario(
+        name=path.name.removesuffix(SCENARIO_SUFFIX).removesuffix(".yaml").removesuffix(".yml"),
+        path=path,
+        spec=spec,
+        vectormap_path=vm,
+        zones=zones,
+        gap_line=gap_line,
+        gap_width=None if spec.gap is None else spec.gap.width,
+    )
+
+
+# ============================================================================================ fitting
+def _robot_config(kind: str | RobotConfig) -> RobotConfig:
+    if isinstance(kind, RobotConfig):
+        return kind
+    try:
+        return load_robot_config(kind)
+    except ConfigError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
+def check_fit(scenario: Scenario, robot_config: RobotConfig) -> None:
+    """Refuse a robot kind that cannot run this scenario.
+
+    Raises:
+        ScenarioError: the envelope width (footprint width + 2·obstacle margin, m) is not below the
+            narrowest passage (``narrowest_passage``, else ``gap.width``), or the kind is not listed in
+            the scenario's ``kinds``. The message names the gap and the footprint.
+    """
+    cfg = robot_config
+    fp = cfg.footprint
+    margin = cfg.planner.obstacle_margin
+    need = cfg.envelope_width()
+    passage = scenario.narrowest_passage
+    if passage is not None and need >= passage:
+        what = "narrowest passage" if scenario.spec.narrowest_passage is not None else "gap"
+        raise ScenarioError(
+            f"{scenario.name} ({scenario.path}): robot kind {cfg.kind!r} does not fit: its footprint "
+            f"{fp.length:g} × {fp.width:g} m with a {margin:g} m margin on each side needs {need:g} m, but "
+            f"the {what} is {passage:g} m wide"
+        )
+    if scenario.kinds is not None and cfg.kind not in scenario.kinds:
+        raise ScenarioError(
+            f"{scenario.name} ({scenario.path}): robot kind {cfg.kind!r} is not one of the kinds this "
+            f"scenario allows: {', '.join(scenario.kinds)} (footprint {fp.length:g} × {fp.width:g} m, "
+            f"margin {margin:g} m)"
+        )
+
+
+# =========================================================================================== geometry
+def _point_segment_min_distance(pts: np.ndarray, segs: np.ndarray) -> np.ndarray:
+    """``(K,)`` distance (m) from each point to the nearest of the segments ``(M, 4)``."""
+    out = np.empty(len(pts))
+    a = segs[:, 0:2]
+    d = segs[:, 2:4] - a
+    len2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-18)
+    for s in range(0, len(pts), _CHUNK):
+        p = pts[s : s + _CHUNK, None, :]
+        t = np.clip(np.einsum("kmi,mi->km", p - a, d) / len2, 0.0, 1.0)
+        q = a + t[..., None] * d
+        out[s : s + _CHUNK] = np.sqrt(np.min(np.sum((p - q) ** 2, axis=-1), axis=1))
+    return out
+
+
+def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """z of (a − o) × (b − o), broadcast over leading axes."""
+    ax, ay = a[..., 0] - o[..., 0], a[..., 1] - o[..., 1]
+    bx, by = b[..., 0] - o[..., 0], b[..., 1] - o[..., 1]
+    return ax * by - ay * bx
+
+
+def segments_cross_walls(p: np.ndarray, q: np.ndarray, walls: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """``(K,)`` whether the segment ``p[k] → q[k]`` (m) crosses or touches any wall segment ``(M, 4)``.
+
+    Zero-length segments never cross; a wall endpoint lying on the segment counts as a touch.
+    """
+    out = np.zeros(len(p), dtype=bool)
+    wa, wb = walls[None, :, 0:2], walls[None, :, 2:4]
+    for s in range(0, len(p), _CHUNK):
+        a, b = p[s : s + _CHUNK, None, :], q[s : s + _CHUNK, None, :]
+        d1, d2 = _cross(wa, wb, a), _cross(wa, wb, b)
+        d3, d4 = _cross(a, b, wa), _cross(a, b, wb)
+        proper = (d1 * d2 < 0) & (d3 * d4 < 0)
+        seg = b - a
+        len2 = np.einsum("kmi,kmi->km", seg, seg)
+        touch = np.zeros_like(proper)
+        for w in (wa, wb):
+            t = np.clip(np.einsum("kmi,kmi->km", w - a, seg) / np.maximum(len2, 1e-18), 0.0, 1.0)
+            close = np.sum((a + t[..., None] * seg - w) ** 2, axis=-1) <= tol * tol
+            touch |= close & (len2 > tol * tol)
+        out[s : s + _CHUNK] = np.any((proper & (len2 > tol * tol)) | touch, axis=1)
+    return out
+
+
+def free_mask(scenario: Scenario, xy: np.ndarray, clearance: float) -> np.ndarray:
+    """``(K,)`` whether each point (m) is usable as a start or goal: at least ``clearance`` (m) from every
+    wall, and the segment to its projection on the nearest navigation-graph edge crosses no wall."""
+    md = scenario.map_data()
+    pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+    ok = _point_segment_min_distance(pts, md.walls) >= clearance
+    idx = np.flatnonzero(ok)
+    for s in range(0, len(idx), _CHUNK):
+        sel = idx[s : s + _CHUNK]
+        _, proj, _ = md.graph.project_many(pts[sel])
+        ok[sel] &= ~segments_cross_walls(pts[sel], proj, md.walls)
+    return ok
+
+
+@dataclass(frozen=True)
+class _Body:
+    kind: str
+    radius: float  # m, circumscribed radius of the footprint about the base link
+    margin: float  # m, planner obstacle margin
+
+    @property
+    def clearance(self) -> float:
+        return self.radius + self.margin
+
+    @property
+    def separation(self) -> float:
+        """Centre distance (m) two robots of this kind keep."""
+        return 2 * (self.radius + self.margin) + SEPARATION_SLACK
+
+
+def _body(cfg: RobotConfig) -> _Body:
+    return _Body(cfg.kind, cfg.footprint_obj().radius, cfg.planner.obstacle_margin)
+
+
+@dataclass(frozen=True)
+class _Cands:
+    """Candidate points of one region: ``xy`` (K, 2) m, ``theta`` (K,) rad (NaN: use the heading rule),
+    ``ok`` (K,) free for the body in question."""
+
+    xy: np.ndarray
+    theta: np.ndarray
+    ok: np.ndarray
+
+
+def _region_points(region: RegionSpec) -> tuple[np.ndarray, np.ndarray]:
+    if region.rect is not None:
+        xmin, ymin, xmax, ymax = region.rect
+        step = max(GRID_STEP, math.sqrt((xmax - xmin) * (ymax - ymin) / MAX_RECT_CANDIDATES))
+        xs = np.linspace(xmin, xmax, max(1, round((xmax - xmin) / step) + 1))
+        ys = np.linspace(ymin, ymax, max(1, round((ymax - ymin) / step) + 1))
+        gx, gy = np.meshgrid(xs, ys)  # row-major: y outer, x inner (the greedy packing's order)
+        xy = np.round(np.column_stack([gx.ravel(), gy.ravel()]), 6)
+        return xy, np.full(len(xy), np.nan)
+    if region.arc is not None:
+        arc = region.arc
+        span = math.radians(arc.to_deg - arc.from_deg)
+        n = max(1, math.ceil(arc.radius * span / ARC_STEP) + 1)
+        ang = np.radians(np.linspace(arc.from_deg, arc.to_deg, n))
+        cx, cy = arc.center
+        xy = np.column_stack([cx + arc.radius * np.cos(ang), cy + arc.radius * np.sin(ang)])
+        return xy, np.full(len(xy), np.nan)
+    assert region.points is not None
+    xy = np.array([p[:2] for p in region.points], dtype=float)
+    theta = np.array([p[2] if len(p) == 3 else np.nan for p in region.points], dtype=float)
+    return xy, theta
+
+
+def _candidates(scenario: Scenario, key: tuple[Any, ...], region: RegionSpec, body: _Body) -> _Cands:
+    ck = ("cands", *key, round(body.clearance, 9))
+    if ck not in scenario._cache:
+        xy, theta = _region_points(region)
+        xy.setflags(write=False)
+        scenario._cache[ck] = _Cands(xy, theta, free_mask(scenario, xy, body.clearance))
+    return scenario._cache[ck]
+
+
+# =========================================================================================== sampling
+@dataclass(frozen=True)
+class TrialRobot:
+    """One robot of a trial: id ``r<i>``, kind, start pose (x m, y m, θ rad) and goal (x m, y m), both in
+    the map frame."""
+
+    robot_id: str
+    kind: str
+    start: tuple[float, float, float]
+    goal: tuple[float, float]
+
+
+@dataclass
+class _Layout:
+    starts: list[int] = field(default_factory=list)  # candidate index in the robot's start set
+    goals: list[tuple[int, int, int]] = field(default_factory=list)  # (group, region, candidate index)
+
+
+def _far(xy: np.ndarray, p: np.ndarray, sep: float) -> np.ndarray:
+    d = xy - p
+    return np.einsum("ij,ij->i", d, d) >= sep * sep - 1e-12
+
+
+def _place(
+    n: int,
+    start_sets: list[_Cands],
+    goal_sets: list[list[_Cands]],
+    other_group: list[bool],
+    sep: float,
+    goals_clear_of_starts: bool,
+    rng: np.random.Generator | None,
+) -> _Layout | int:
+    """Place ``n`` robots dealt round-robin to the groups; random (``rng``) or greedy (``rng=None``:
+    always the first free candidate, groups tried cyclically). Returns the layout, or the index of the
+    first robot that could not be placed. The greedy run's robot i depends only on robots < i, so its
+    failure index is the largest count it can place."""
+    ng = len(start_sets)
+    s_mask = [c.ok.copy() for c in start_sets]
+    g_mask = [[c.ok.copy() for c in regs] for regs in goal_sets]
+    lay = _Layout()
+
+    def pick(mask: np.ndarray) -> int:
+        free = np.flatnonzero(mask)
+        return int(free[0]) if rng is None else int(free[rng.integers(len(free))])
+
+    for i in range(n):
+        g = i % ng
+        if not s_mask[g].any():
+            return i
+        si = pick(s_mask[g])
+        if other_group[g]:
+            if rng is None:
+                order = [(g + k) % ng for k in range(1, ng)]
+            else:
+                order = [h for h in rng.permutation(ng).tolist() if h != g]
+        else:
+            order = [g]
+        choice = None
+        for h in order:
+            regions = list(range(len(goal_sets[h])))
+            if rng is not None:
+                regions = rng.permutation(regions).tolist()
+            for r in regions:
+                if g_mask[h][r].any():
+                    choice = (h, r, pick(g_mask[h][r]))
+                    break
+            if choice is not None:
+                break
+        if choice is None:
+            return i
+        sp = start_sets[g].xy[si]
+        gp = goal_sets[choice[0]][choice[1]].xy[choice[2]]
+        for k in range(ng):
+            s_mask[k] &= _far(start_sets[k].xy, sp, sep)
+            if goals_clear_of_starts:
+                s_mask[k] &= _far(start_sets[k].xy, gp, sep)
+            for r, c in enumerate(goal_sets[k]):
+                g_mask[k][r] &= _far(c.xy, gp, sep)
+                if goals_clear_of_starts:
+                    g_mask[k][r] &= _far(c.xy, sp, sep)
+        lay.starts.append(si)
+        lay.goals.append(choice)
+    return lay
+
+
+def _wrap(a: float) -> float:
+    """Angle (rad) in [−π, π]; values already there (within 1e-6, e.g. a rounded π) are kept as given."""
+    return a if abs(a) <= math.pi + 1e-6 else math.atan2(math.sin(a), math.cos(a))
+
+
+def _heading(scenario: Scenario, rule: str | float | None, start: np.ndarray, goal: np.ndarray) -> float:
+    """Start heading (rad) by the group's rule; ``None``: the zone if any, else the gap, else the goal."""
+    if rule is None:
+        rule = "zone" if scenario.zones else "gap" if scenario.gap_line is not None else "goal"
+    if isinstance(rule, float):
+        return _wrap(rule)
+    if rule == "goal":
+        target = goal
+    elif rule == "gap":
+        assert scenario.gap_line is not None
+        target = scenario.gap_line.mean(axis=0)
+    else:
+        cents = np.array([z.centroid for z in scenario.zones])
+        target = cents[int(np.argmin(np.hypot(*(cents - start).T)))]
+    d = target - start
+    return 0.0 if math.hypot(d[0], d[1]) < 1e-9 else math.atan2(d[1], d[0])
+
+
+def _sets(scenario: Scenario, body: _Body) -> tuple[list[_Cands], list[list[_Cands]], list[bool]]:
+    groups = scenario.spec.groups or []
+    starts = [_candidates(scenario, ("start", i), g.start, body) for i, g in enumerate(groups)]
+    goals = [
+        [_candidates(scenario, ("goal", i, r), reg, body) for r, reg in enumerate(g.goal)]
+        for i, g in enumerate(groups)
+    ]
+    return starts, goals, [g.goal_choice == "other-group" for g in groups]
+
+
+def max_robots(scenario: Scenario, kind: str | RobotConfig | None = None, limit: int = 1000) -> int:
+    """How many robots of ``kind`` (default: the scenario's) :func:`sample_trial` can place (≤ ``limit``).
+
+    For groups this is the count the deterministic greedy packing reaches (sample_trial succeeds exactly
+    up to it); for an explicit ``robots`` list, the list's length. Does not check :func:`check_fit`.
+    """
+    if scenario.spec.robots is not None:
+        return min(len(scenario.spec.robots), limit)
+    body = _body(_robot_config(kind if kind is not None else scenario.default_kind))
+    starts, goals, other = _sets(scenario, body)
+    res = _place(limit, starts, goals, other, body.separation, scenario.spec.goals_clear_of_starts, None)
+    return limit if isinstance(res, _Layout) else res
+
+
+def _rng(seed_or_rng: int | np.random.Generator | np.random.SeedSequence | None) -> np.random.Generator:
+    if isinstance(seed_or_rng, np.random.Generator):
+        return seed_or_rng
+    return np.random.default_rng(seed_or_rng)
+
+
+def sample_trial(
+    scenario: Scenario,
+    n_robots: int | None = None,
+    kind: str | RobotConfig | None = None,
+    seed_or_rng: int | np.random.Generator | np.random.SeedSequence | None = 0,
+) -> list[TrialRobot]:
+    """Draw the robots of one trial.
+
+    Args:
+        scenario: a loaded scenario.
+        n_robots: robot count (default: ``defaults.robots``); robot ids are ``r0 .. r{N-1}``.
+        kind: robot kind name or config for every robot (default: ``defaults.kind``); in an explicit
+            ``robots`` list a robot's own ``kind`` wins.
+        seed_or_rng: a seed (the same seed gives the same trial) or a ``numpy.random.Generator``.
+
+    Groups: robot i belongs to group ``i mod G``; its start is drawn from the group's start region and
+    its goal from the group's goal region(s) (``goal_choice: other-group``: from a random other group's
+    goal regions). Starts and goals are on free candidates (see :func:`free_mask`), starts mutually
+    separated, goals mutually separated (and clear of other robots' starts with
+    ``goals_clear_of_starts``). Random placement is retried; if it keeps failing the greedy packing is
+    used, so every count up to :func:`max_robots` succeeds.
+
+    Raises:
+        ScenarioError: the kind does not fit (:func:`check_fit`), more robots than fit (the message says
+            the maximum), more robots than an explicit list holds, or an explicit robot that is not
+            clear of the walls or of another robot.
+    """
+    n = scenario.default_robots if n_robots is None else int(n_robots)
+    if n < 1:
+        raise ScenarioError(f"{scenario.name}: n_robots must be ≥ 1, got {n}")
+    rng = _rng(seed_or_rng)
+    if scenario.spec.robots is not None:
+        return _explicit(scenario, n, kind)
+    cfg = _robot_config(kind if kind is not None else scenario.default_kind)
+    check_fit(scenario, cfg)
+    body = _body(cfg)
+    starts, goals, other = _sets(scenario, body)
+    gcs = scenario.spec.goals_clear_of_starts
+    greedy = _place(n, starts, goals, other, body.separation, gcs, None)
+    if not isinstance(greedy, _Layout):
+        raise ScenarioError(
+            f"{scenario.name}: cannot place {n} {cfg.kind} robots: at most {greedy} fit (starts and goals "
+            f"{body.separation:.3g} m apart and {body.clearance:.3g} m clear of the walls)"
+        )
+    lay: _Layout = greedy
+    for _ in range(RANDOM_ATTEMPTS):
+        res = _place(n, starts, goals, other, body.separation, gcs, rng)
+        if isinstance(res, _Layout):
+            lay = res
+            break
+    groups = scenario.spec.groups or []
+    out = []
+    for i in range(n):
+        g = i % len(groups)
+        sset = starts[g]
+        sxy = sset.xy[lay.starts[i]]
+        h, r, k = lay.goals[i]
+        gxy = goals[h][r].xy[k]
+        theta = float(sset.theta[lay.starts[i]])
+        if not math.isfinite(theta):
+            theta = _heading(scenario, groups[g].heading, sxy, gxy)
+        out.append(
+            TrialRobot(
+                f"r{i}",
+                cfg.kind,
+                (float(sxy[0]), float(sxy[1]), _wrap(theta)),
+                (float(gxy[0]), float(gxy[1])),
+            )
+        )
+    return out
+
+
+def _explicit(scenario: Scenario, n: int, kind: str | RobotConfig | None) -> list[TrialRobot]:
+    entries = scenario.spec.robots or []
+    if n > len(entries):
+        raise ScenarioError(
+            f"{scenario.path}: robots: {n} robots asked for but the scenario lists {len(entries)}"
+        )
+    default = kind if kind is not None else scenario.default_kind
+    cfgs: list[RobotConfig] = []
+    for e in entries[:n]:
+        cfg = _robot_config(e.kind if e.kind is not None else default)
+        check_fit(scenario, cfg)
+        cfgs.append(cfg)
+    bodies = [_body(c) for c in cfgs]
+    starts = np.array([e.start[:2] for e in entries[:n]], dtype=float)
+    goals = np.array([e.goal for e in entries[:n]], dtype=float)
+    for what, pts in (("start", starts), ("goal", goals)):
+        for i, b in enumerate(bodies):
+            if not free_mask(scenario, pts[i : i + 1], b.clearance)[0]:
+                raise ScenarioError(
+                    f"{scenario.path}: robots.{i}.{what}: ({pts[i, 0]:g}, {pts[i, 1]:g}) is not free space "
+                    f"for a {b.kind}: closer than {b.clearance:.3g} m to a wall, or cut off from the "
+                    "navigation graph"
+                )
+    pairs: Sequence[tuple[str, np.ndarray, str, np.ndarray]] = [("start", starts, "start", starts)]
+    pairs = [*pairs, ("goal", goals, "goal", goals)]
+    if scenario.spec.goals_clear_of_starts:
+        pairs = [*pairs, ("goal", goals, "start", starts)]
+    for wa, pa, wb, pb in pairs:
+        for i in range(n):
+            for j in range(n):
+                if i == j or (wa == wb and j <= i):
+                    continue
+                need = bodies[i].clearance + bodies[j].clearance + SEPARATION_SLACK
+                dist = math.hypot(*(pa[i] - pb[j]))
+                if dist < need:
+                    raise ScenarioError(
+                        f"{scenario.path}: robots.{i}.{wa}: {dist:.3g} m from robots.{j}.{wb}, closer than "
+                        f"the {need:.3g} m two footprints with margins need"
+                    )
+    return [
+        TrialRobot(
+            f"r{i}",
+            cfgs[i].kind,
+            (float(e.start[0]), float(e.start[1]), _wrap(e.start[2])),
+            (float(e.goal[0]), float(e.goal[1])),
+        )
+        for i, e in enumerate(entries[:n])
+    ]
