@@ -34,6 +34,7 @@ from agentd.planner.carrot import carrot, closest_segment
 from agentd.planner.critics import score
 from agentd.planner.obstacles import WallCloud, robots_points
 from agentd.planner.speed import stopping_distance, time_optimal_speed
+from agentd.priority.policy import snupi_priority
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,7 @@ class RobotSpec:
 
     robot_id: str
     config: RobotConfig
-    planner: str = "only-local"
+    planner: str = "snupi"
     footprint: Footprint = field(init=False)
     limits: Limits = field(init=False)
     body: Body = field(init=False)
@@ -125,7 +126,7 @@ def _no_priority(obs: Observation, memory: Memory) -> tuple[float, Any]:
     return math.inf, None
 
 
-PLANNERS: dict[str, PriorityPolicy] = {"only-local": _no_priority}
+PLANNERS: dict[str, PriorityPolicy] = {"only-local": _no_priority, "snupi": snupi_priority}
 
 
 def register_planner(name: str, policy: PriorityPolicy) -> None:
@@ -154,8 +155,9 @@ def _rotate_command(obs: Observation, heading_error: float) -> Command:
     return Command(0.0, 0.0, w)
 
 
-def _obstacle_points(obs: Observation, reach: float) -> np.ndarray:
-    """All obstacle points (map frame) within ``reach`` metres of the robot: walls, then others."""
+def _obstacle_points(obs: Observation, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """Obstacle points (map frame) within about ``reach`` metres of the robot: (walls and other
+    robots now, other robots predicted along their observed velocity)."""
     own = obs.own.pose
     spacing = obs.spec.config.planner.point_spacing
     horizon = obs.spec.config.planner.prediction_horizon
@@ -167,8 +169,9 @@ def _obstacle_points(obs: Observation, reach: float) -> np.ndarray:
         <= reach
     ]
     if not near:
-        return walls
-    return np.concatenate((walls, robots_points(near, spacing, horizon)))
+        return walls, np.zeros((0, 2))
+    now, ahead = robots_points(near, spacing, horizon, inflate=obs.spec.config.planner.robot_margin)
+    return np.concatenate((walls, now)), ahead
 
 
 def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
@@ -226,8 +229,9 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     longest = min(pcfg.max_free_path, max(1.6 * math.hypot(target[0], target[1]), 0.0))
     longest = max(longest, stopping_distance(v, lim.max_decel))
     reach = longest + spec.footprint.radius + pcfg.obstacle_margin + pcfg.max_clearance
-    pts_map = _obstacle_points(obs, reach)
-    pts = to_body(pts_map, own.pose.x, own.pose.y, th) if len(pts_map) else np.zeros((0, 2))
+    now_map, pred_map = _obstacle_points(obs, reach)
+    pts = to_body(now_map, own.pose.x, own.pose.y, th) if len(now_map) else np.zeros((0, 2))
+    pred = to_body(pred_map, own.pose.x, own.pose.y, th) if len(pred_map) else np.zeros((0, 2))
 
     if spec.can_turn_in_place:
         fov = math.radians(pcfg.local_fov_deg)
@@ -256,6 +260,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         pcfg.max_free_path,
         pcfg.max_clearance,
         stop_d,
+        predicted=pred,
     )
     weights = pcfg.weights.model_dump()
     scored = score(ro, target, weights)
@@ -267,6 +272,15 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         return _stop_command(obs), replace(memory, status="blocked")
 
     c = float(ro.curvature[best])
+    if (
+        spec.can_turn_in_place
+        and ro.length[best] < max(0.1, stop_d + 0.05)
+        and v <= 0.1
+        and abs(bearing) > 0.15
+        and _rotation_free(pts, spec)
+    ):
+        # pinned (e.g. nose against a door jamb): the best arc goes nowhere, so face the carrot first
+        return _rotate_command(obs, bearing), replace(memory, status="pinned-turn")
     v_max = min(lim.max_speed, cap, obs.world.graph.max_speed_near(pos))
     if abs(c) > 1e-9:
         v_max = min(v_max, lim.max_omega / abs(c))

@@ -123,6 +123,7 @@ class CriticWeights(_Strict):
     progress: float = Field(1.0, ge=0, le=100, description="distance from arc end to carrot (m)")
     free_path: float = Field(0.1, ge=0, le=100, description="minus free path length (m)")
     clearance: float = Field(0.5, ge=0, le=100, description="minus clearance from the footprint (m)")
+    obstructed: float = Field(0.5, ge=0, le=100, description="arc length cut off by obstacles (m)")
 
 
 class PlannerConfig(_Strict):
@@ -135,13 +136,28 @@ class PlannerConfig(_Strict):
     goal_tolerance: float = Field(0.15, gt=0, le=2, description="stop within this distance of the goal (m)")
     max_plan_deviation: float = Field(0.75, gt=0, le=10, description="replan beyond this distance (m)")
     prediction_horizon: float = Field(0.6, ge=0, le=5, description="others propagated this far ahead (s)")
+    robot_margin: float = Field(
+        0.1, ge=0, le=1, description="extra margin around other robots' footprints (m)"
+    )
     point_spacing: float = Field(0.05, gt=0.005, le=0.5, description="wall/robot sampling spacing (m)")
     weights: CriticWeights = CriticWeights()
 
 
 class PriorityConfig(_Strict):
-    speed_policy: str = Field("inverse-sigma", description="how σ limits speed (agentd.priority.speed)")
-    headway_s: float = Field(1.0, gt=0, le=30, description="time headway between turns (s)")
+    speed_policy: str = Field("headway", description="how σ limits speed: headway or inverse-sigma")
+    headway_s: float = Field(0.3, ge=0, le=30, description="extra time headway between turns (s)")
+    detect_dist: float = Field(3.0, gt=0, le=50, description="join a conflict this close to its zone (m)")
+    heading_tol_deg: float = Field(75.0, gt=0, le=180, description="'heading toward the zone' tolerance")
+
+    @model_validator(mode="after")
+    def _known_policy(self) -> PriorityConfig:
+        from agentd.priority.speed import SPEED_POLICIES
+
+        if self.speed_policy not in SPEED_POLICIES:
+            raise ValueError(
+                f"unknown speed_policy {self.speed_policy!r}; known: {', '.join(sorted(SPEED_POLICIES))}"
+            )
+        return self
 
 
 class LocalizationConfig(_Strict):

@@ -17,8 +17,9 @@ Free path length (graph_navigation's CheckObstacles, without its quirks):
   are never hit moving forward and are ignored (graph_navigation blocks the arc on them).
 * points behind the base link (x < 0) are ignored, as in graph_navigation; a point inside the
   un-inflated body is a collision now and blocks every arc; a point inside only the margin band
-  is ignored for free path (so the robot can still drive away); clearance, measured from the
-  physical footprint, is then below the margin.
+  is judged against the physical (un-inflated) body, so the robot can still drive along or away
+  from it but never into it; clearance, measured from the physical footprint, is then below the
+  margin.
 
 Clearance is measured from the footprint's side, not from the centreline: for a curved arc the
 min over points swept by the arc's angular range of |ρ − R| − w, for a straight arc |y| − w over
@@ -57,6 +58,7 @@ class Rollouts:
 
     curvature: np.ndarray
     length: np.ndarray  # usable arc length (m): min(cap, free path); 0 = blocked
+    cap: np.ndarray  # the length the arc would have with no obstacle (m)
     free_path: np.ndarray  # obstacle-limited length before the cap (m), ≤ max_free_path
     clearance: np.ndarray  # (m), [0, max_clearance]
     end: np.ndarray  # (K, 2) endpoint after `length` (m)
@@ -192,14 +194,22 @@ def rollout(
     max_free_path: float,
     max_clearance: float,
     stopping_distance: float,
+    predicted: np.ndarray | None = None,
 ) -> Rollouts:
     """Score-ready rollouts of every arc against obstacle points (body frame).
+
+    ``pts`` are obstacles now (walls, other robots' current outlines); ``predicted`` are where other
+    robots are predicted to be (they cut arcs but never count as a collision now).
 
     Each arc is first capped at the point nearest the ``target`` (the carrot, body frame), at a
     quarter circle and at ``max_free_path``, but never below the ``stopping_distance``; then cut at
     the free path. An arc whose free path is shorter than the stopping distance is blocked (length 0).
     """
     _, _in_band, in_body = split_inside(pts, body, margin)
+    if predicted is not None and predicted.size:
+        # where other robots are predicted to be: obstacles ahead, but never a collision now (a
+        # robot behind us, predicted to move into our place, must not freeze us)
+        pts = np.concatenate((pts.reshape(-1, 2), predicted[_outside_mask(predicted, body, margin)]))
     # the hot path runs in float32 (body-frame coordinates are within metres of the robot, so the
     # error is ~1e-6 m) because numpy's float32 transcendental kernels are ~4x faster
     curvature_in = curvature
@@ -224,6 +234,18 @@ def rollout(
         # the kept points are the rows of `pts` outside the inflated body: reuse their polar coordinates
         sub = _Polar(pol.big_r, pol.rho[:, keep_mask], pol.theta[:, keep_mask])
         fpl[curved] = np.minimum(max_free_path, _curved_free_path(sub, k_ahead, infl))
+    band = ~keep_mask
+    if pts.size and band.any():
+        # points inside the margin band (but outside the body) are judged against the physical
+        # body: the margin is soft, contact is not; the robot can still drive along or away
+        bx, by = px[band], py[band]
+        if straight.any():
+            fpl[straight] = np.minimum(fpl[straight], _straight_free_path(bx, by, body))
+        if pol is not None:
+            bsub = _Polar(pol.big_r, pol.rho[:, band], pol.theta[:, band])
+            fpl[curved] = np.minimum(
+                fpl[curved], _curved_free_path(bsub, np.ones(int(band.sum()), bool), body)
+            )
 
     # target-limited cap (graph_navigation's SetMaxPathLength)
     safe_c = np.where(straight, 1.0, curvature)
@@ -252,5 +274,12 @@ def rollout(
     length = length.astype(np.float64)
     end, heading = arc_points(curvature_in, length)
     return Rollouts(
-        curvature_in, length, fpl.astype(np.float64), clear.astype(np.float64), end, heading, in_body
+        curvature_in,
+        length,
+        cap.astype(np.float64),
+        fpl.astype(np.float64),
+        clear.astype(np.float64),
+        end,
+        heading,
+        in_body,
     )

@@ -42,6 +42,13 @@ def free_path(r: Rollouts, target: np.ndarray) -> np.ndarray:
     return -r.length
 
 
+@critic("obstructed")
+def obstructed(r: Rollouts, target: np.ndarray) -> np.ndarray:
+    """How much of the arc an obstacle cuts off (m): cap − length. An arc that ends against a wall
+    close to the carrot is a dead end, not progress (graph_navigation scores it as progress)."""
+    return np.maximum(r.cap - r.length, 0.0)
+
+
 @critic("clearance")
 def clearance(r: Rollouts, target: np.ndarray) -> np.ndarray:
     """Minus the clearance (m) between the footprint and the nearest obstacle along the arc."""

@@ -77,22 +77,38 @@ def robot_points(
 
 
 def robots_points(
-    others: list[RobotState], spacing: float, horizon: float, steps: int = 2, min_speed: float = 0.05
-) -> np.ndarray:
-    """:func:`robot_points` for many robots at once, vectorized per footprint shape, (n, 2)."""
-    groups: dict[Footprint, list[tuple[float, float, float]]] = {}
+    others: list[RobotState],
+    spacing: float,
+    horizon: float,
+    steps: int = 2,
+    min_speed: float = 0.05,
+    inflate: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Outline points of many robots (map frame): (where they are now, where they are predicted to
+    be), vectorized per footprint shape, each footprint grown by ``inflate`` metres on every side
+    (a social margin: robots keep more room from robots than from walls). Prediction as in
+    :func:`robot_points`."""
+    now: dict[Footprint, list[tuple[float, float, float]]] = {}
+    ahead: dict[Footprint, list[tuple[float, float, float]]] = {}
     for other in others:
         p = other.pose
-        poses = groups.setdefault(other.footprint, [])
-        poses.append((p.x, p.y, p.theta))
+        now.setdefault(other.footprint, []).append((p.x, p.y, p.theta))
         if not other.stale and horizon > 0 and other.twist.speed > min_speed:
             vel = other.world_velocity()
+            poses = ahead.setdefault(other.footprint, [])
             for k in range(1, steps + 1):
                 tau = horizon * k / steps
                 poses.append((p.x + vel[0] * tau, p.y + vel[1] * tau, p.theta + other.twist.omega * tau))
+    return _place(now, spacing, inflate), _place(ahead, spacing, inflate)
+
+
+def _place(
+    groups: dict[Footprint, list[tuple[float, float, float]]], spacing: float, inflate: float
+) -> np.ndarray:
     out = []
     for fp, plist in groups.items():
-        body = outline_points(fp, max(spacing, 0.1))
+        grown = Footprint(fp.length + 2 * inflate, fp.width + 2 * inflate, fp.base_link_offset)
+        body = outline_points(grown, max(spacing, 0.1))
         arr = np.asarray(plist)
         c = np.cos(arr[:, 2])[:, None]
         s = np.sin(arr[:, 2])[:, None]

@@ -1,0 +1,301 @@
+"""The ``agentd`` command line (typer). Every command has ``--help``; ``--json`` prints one JSON object.
+
+Errors in user input (unknown scenario or map, a robot kind that does not fit, a bad config key)
+print one clear message on stderr and exit with status 2; nothing is half-written.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from agentd import __version__
+
+app = typer.Typer(
+    name="agentd",
+    help=(
+        "Decentralized navigation for robots that do not trust each other through social mini-games "
+        "(doorways, intersections, hallways): auction priority + local planner. "
+        "Simulate with 'agentd run', list maps with 'agentd maps'."
+    ),
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+maps_app = typer.Typer(help="List the bundled maps and scenarios, or inspect a map's conflict zones.")
+app.add_typer(maps_app, name="maps")
+
+EXIT_USAGE = 2
+
+
+def _fail(msg: str, code: int = EXIT_USAGE) -> typer.Exit:
+    typer.echo(f"agentd: error: {msg}", err=True)
+    return typer.Exit(code)
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items() if not str(k).startswith("_")}
+    if isinstance(v, list | tuple):
+        return [_jsonable(x) for x in v]
+    if hasattr(v, "item"):
+        return _jsonable(v.item())
+    return v
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"agentd {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
+    ] = False,
+) -> None:
+    """agentd: decentralized bi-level navigation for social mini-games."""
+
+
+METRIC_ORDER = (
+    "success",
+    "collisions",
+    "deadlock",
+    "makespan_s",
+    "flow_rate",
+    "time_still_s",
+    "delta_v",
+    "velocity_changes",
+    "sigma_agreement",
+    "cycle_ms_p50",
+    "cycle_ms_p99",
+)
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.3f}"
+    return str(v)
+
+
+@app.command()
+def run(
+    scenario: Annotated[
+        str, typer.Argument(help="Bundled scenario name (see 'agentd maps') or a .scenario.yaml path.")
+    ],
+    robots: Annotated[
+        int | None, typer.Option("--robots", "-n", help="Robots per trial (default: the scenario's).")
+    ] = None,
+    trials: Annotated[int, typer.Option("--trials", "-k", help="Number of trials.")] = 1,
+    seed: Annotated[int, typer.Option("--seed", "-s", help="Seed: same seed, same result.")] = 0,
+    planner: Annotated[
+        str, typer.Option(help="Planner: 'snupi' (auction priority + local planner) or 'only-local'.")
+    ] = "snupi",
+    kind: Annotated[
+        str | None,
+        typer.Option(help="Robot kind(s), e.g. jackal, or f110,jackal,spot for a mixed fleet (round-robin)."),
+    ] = None,
+    speed_policy: Annotated[
+        str | None,
+        typer.Option("--speed-policy", help="How σ limits speed: 'headway' (default) or 'inverse-sigma'."),
+    ] = None,
+    sensing: Annotated[
+        str,
+        typer.Option(
+            help="Sensing model: 'default' (others seen one cycle late) or 'faulty' "
+            "(2 cm noise, 100 ms latency, 5% drops)."
+        ),
+    ] = "default",
+    jobs: Annotated[
+        int | None, typer.Option("--jobs", "-j", help="Parallel processes (default: all cores).")
+    ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the aggregate metrics as one JSON object.")
+    ] = False,
+    per_trial: Annotated[
+        bool, typer.Option("--per-trial", help="With --json: include each trial's metrics.")
+    ] = False,
+    plot: Annotated[
+        Path | None,
+        typer.Option(help="Draw the map and every robot's trajectory (first ≤ 9 trials) to this PNG."),
+    ] = None,
+    overrides: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Override a robot config value, e.g. --set planner.carrot_dist=1.5."),
+    ] = None,
+    time_limit: Annotated[
+        float | None, typer.Option(help="Episode time limit in seconds (default: the scenario's).")
+    ] = None,
+) -> None:
+    """Simulate a scenario in-process (lockstep, dt = 25 ms) and report the metrics of DESIGN.md §3.
+
+    Example: agentd run doorway --robots 5 --trials 25 --seed 1 --json
+    """
+    from agentd.core.config import ConfigError
+    from agentd.sim.runner import RunSpec, run_trials
+    from agentd.sim.scenario import ScenarioError, load_scenario
+    from agentd.world import MapError
+
+    try:
+        sc = load_scenario(scenario)
+        spec = RunSpec(
+            scenario=str(sc.path) if Path(scenario).exists() else scenario,
+            robots=robots or sc.default_robots,
+            trials=trials,
+            seed=seed,
+            planner=planner,
+            kinds=tuple(k.strip() for k in kind.split(",") if k.strip()) if kind else (),
+            speed_policy=speed_policy,
+            sensing=sensing,
+            overrides=tuple(overrides or ()),
+            time_limit=time_limit,
+        )
+        from agentd.sim.runner import robot_configs, trial_robots
+
+        robot_configs(spec)
+        trial_robots(spec, 0)
+    except (ScenarioError, MapError, ConfigError, ValueError) as exc:
+        raise _fail(str(exc)) from None
+
+    label = f"{sc.name}: {spec.robots} robots × {spec.trials} trials ({spec.planner})"
+    with typer.progressbar(length=spec.trials, label=label, file=sys.stderr) as bar:
+        agg, per, recs = run_trials(
+            spec, jobs=jobs, keep_records=plot is not None, on_trial=lambda k, m: bar.update(1)
+        )
+
+    if plot is not None:
+        from agentd.sim.plot import plot_episodes
+
+        titles = [f"trial {m['trial']}: {'ok' if m['success'] else 'FAIL'}" for m in per[:9]]
+        plot_episodes(
+            recs[:9],
+            sc.walls,
+            plot,
+            zones=list(sc.zones),
+            titles=titles,
+            suptitle=label,
+            graph=sc.map_data().graph.edge_segments(),
+        )
+    out = {
+        "scenario": sc.name,
+        "robots": spec.robots,
+        "trials": spec.trials,
+        "seed": spec.seed,
+        "planner": spec.planner,
+        "kinds": list(spec.kinds) or [sc.default_kind],
+        "speed_policy": speed_policy,
+        "sensing": sensing,
+        **agg,
+    }
+    if as_json:
+        if per_trial:
+            out["per_trial"] = per
+        typer.echo(json.dumps(_jsonable(out), sort_keys=False))
+        return
+    typer.echo(label)
+    for k in METRIC_ORDER:
+        typer.echo(f"  {k:18s} {_fmt(agg.get(k))}")
+    if plot is not None:
+        typer.echo(f"  plot written to {plot}")
+
+
+@maps_app.callback(invoke_without_command=True)
+def maps_list(
+    ctx: typer.Context,
+    as_json: Annotated[bool, typer.Option("--json", help="Print as one JSON object.")] = False,
+) -> None:
+    """List the bundled maps and scenarios."""
+    if ctx.invoked_subcommand is not None:
+        return
+    from agentd.sim.scenario import list_bundled_scenarios, load_scenario
+    from agentd.world import list_bundled_maps
+
+    scenarios = []
+    for name in list_bundled_scenarios():
+        sc = load_scenario(name)
+        scenarios.append(
+            {
+                "name": name,
+                "map": sc.map_name,
+                "kinds": list(sc.kinds or ()),
+                "default_kind": sc.default_kind,
+                "default_robots": sc.default_robots,
+                "zones": [z.name for z in sc.zones],
+                "gap_width": sc.gap_width,
+                "description": getattr(sc.spec, "description", None),
+            }
+        )
+    maps = list_bundled_maps()
+    if as_json:
+        typer.echo(json.dumps({"maps": maps, "scenarios": scenarios}))
+        return
+    typer.echo("Bundled scenarios:")
+    for s in scenarios:
+        gap = f", gap {s['gap_width']} m" if s["gap_width"] else ""
+        kinds = ",".join(s["kinds"]) or "any"
+        typer.echo(
+            f"  {s['name']:18s} kinds {kinds}; {s['default_robots']} {s['default_kind']} by default{gap}"
+        )
+    typer.echo("Bundled maps: " + ", ".join(maps))
+    typer.echo("Any map folder or .vectormap.txt path works too (UT AMRL format).")
+
+
+@maps_app.command("zones")
+def maps_zones(
+    map_name: Annotated[
+        str, typer.Argument(metavar="MAP", help="Bundled map name or path (folder or .vectormap.txt).")
+    ],
+    plot: Annotated[Path | None, typer.Option(help="Draw the map and its zones to this PNG.")] = None,
+    kind: Annotated[
+        str, typer.Option(help="Robot kind whose width (+ margins) sets the narrow-passage rule.")
+    ] = "jackal",
+    as_json: Annotated[bool, typer.Option("--json", help="Print the zones as one JSON object.")] = False,
+) -> None:
+    """Show the conflict zones of a map: a scenario's own zones, or zones derived by DESIGN.md §3's
+    rule (junctions at graph nodes of degree ≥ 3, narrow passages along edges)."""
+    from agentd.core.config import ConfigError, load_robot_config
+    from agentd.world import MapError, derive_zones, load_map, plot_zones
+
+    try:
+        cfg = load_robot_config(kind)
+        md = load_map(map_name)
+    except (MapError, ConfigError) as exc:
+        raise _fail(str(exc)) from None
+    zones = derive_zones(md, cfg.footprint.width, cfg.planner.obstacle_margin)
+    if plot is not None:
+        plot_zones(md, zones, plot)
+    if as_json:
+        typer.echo(
+            json.dumps(
+                {
+                    "map": md.name,
+                    "zones": [{"name": z.name, "kind": z.kind, "polygon": z.polygon.tolist()} for z in zones],
+                }
+            )
+        )
+        return
+    typer.echo(f"{md.name}: {len(zones)} derived zones")
+    for z in zones:
+        cx, cy = z.centroid
+        typer.echo(f"  {z.name:24s} {z.kind:9s} centre ({cx:.2f}, {cy:.2f}) area {z.area:.1f} m²")
+    if plot is not None:
+        typer.echo(f"plot written to {plot}")
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,98 @@
+"""Conflict detection from observations only: who is in each conflict set C_φ.
+
+A robot (self included) belongs to the conflict set of zone φ when, judged from its observed
+**pose and heading** (never its speed, so a robot waiting at v = 0 stays in):
+
+* its base link is inside the zone polygon, or
+* it is outside, within ``detect_dist`` metres of the zone, and heading toward it: the angle
+  between its heading and the direction to the nearest point of the zone is at most
+  ``heading_tol``.
+
+A robot that leaves the zone heading away is out, so everyone behind it moves up. The rule uses
+nothing private: every robot evaluates it on the same observed states, so they agree on C.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from agentd.core.types import RobotState
+
+
+@dataclass(frozen=True, slots=True)
+class Fleet:
+    """Observed states of the robots a robot reasons about, as arrays (map frame, SI units)."""
+
+    ids: tuple[str, ...]
+    xy: np.ndarray  # (m, 2)
+    heading: np.ndarray  # (m,)
+    speed: np.ndarray  # (m,) forward speed, m/s
+    max_speed: np.ndarray  # (m,)
+    length: np.ndarray  # (m,) footprint length, m
+
+    @classmethod
+    def of(cls, states: list[RobotState]) -> Fleet:
+        return cls(
+            tuple(s.robot_id for s in states),
+            np.array([(s.pose.x, s.pose.y) for s in states], dtype=float).reshape(-1, 2),
+            np.array([s.pose.theta for s in states], dtype=float),
+            np.array([max(s.twist.vx, 0.0) for s in states], dtype=float),
+            np.array([s.max_speed for s in states], dtype=float),
+            np.array([s.footprint.length for s in states], dtype=float),
+        )
+
+
+def nearest_on_polygon(poly: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest boundary point (m, 2) of a polygon (P, 2) to each point (m, 2), and the distances (m,)."""
+    a = poly
+    b = np.roll(poly, -1, axis=0)
+    e = b - a  # (P, 2)
+    len2 = np.maximum(np.einsum("pk,pk->p", e, e), 1e-18)
+    rel = xy[:, None, :] - a[None, :, :]  # (m, P, 2)
+    t = np.clip(np.einsum("mpk,pk->mp", rel, e) / len2, 0.0, 1.0)
+    q = a[None] + t[..., None] * e[None]  # (m, P, 2)
+    d = np.hypot(q[..., 0] - xy[:, None, 0], q[..., 1] - xy[:, None, 1])
+    k = np.argmin(d, axis=1)
+    rows = np.arange(len(xy))
+    return q[rows, k], d[rows, k]
+
+
+@dataclass(frozen=True, slots=True)
+class ZoneView:
+    """Per-robot geometry relative to one zone: inside flags, distance to the zone (0 inside),
+    and membership."""
+
+    inside: np.ndarray  # (m,) bool
+    distance: np.ndarray  # (m,) m, 0 when inside
+    member: np.ndarray  # (m,) bool
+
+
+def zone_view(zone, fleet: Fleet, detect_dist: float, heading_tol: float) -> ZoneView:
+    """Membership of every robot of ``fleet`` in the conflict set of ``zone`` (a ConflictZone)."""
+    if len(fleet.ids) == 0:
+        empty = np.zeros(0, dtype=bool)
+        return ZoneView(empty, np.zeros(0), empty)
+    inside = zone.contains_many(fleet.xy)
+    near, dist = nearest_on_polygon(zone.polygon, fleet.xy)
+    dist = np.where(inside, 0.0, dist)
+    to_zone = np.arctan2(near[:, 1] - fleet.xy[:, 1], near[:, 0] - fleet.xy[:, 0])
+    off = np.abs(np.arctan2(np.sin(to_zone - fleet.heading), np.cos(to_zone - fleet.heading)))
+    approaching = (~inside) & (dist <= detect_dist) & (off <= heading_tol)
+    return ZoneView(inside, dist, inside | approaching)
+
+
+def progress_to_point(fleet: Fleet, point: np.ndarray) -> np.ndarray:
+    """Signed distance (m) to ``point``: the Euclidean distance, negative when the point lies behind
+    the robot (it has passed it). Independent of small heading changes, unlike a projection."""
+    dx = point[0] - fleet.xy[:, 0]
+    dy = point[1] - fleet.xy[:, 1]
+    ahead = dx * np.cos(fleet.heading) + dy * np.sin(fleet.heading) >= 0.0
+    d = np.hypot(dx, dy)
+    return np.where(ahead, d, -d)
+
+
+def default_heading_tol() -> float:
+    return math.radians(75.0)

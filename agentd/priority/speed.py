@@ -1,0 +1,80 @@
+"""Speed policies: how a robot's turn σ in a conflict becomes its kinodynamic speed limit.
+
+Each policy is a pure function ``(conflict, fleet, me, headway_s) -> cap`` (m/s) registered by
+name; the robot config's ``priority.speed_policy`` (or ``agentd run --speed-policy``) selects one.
+
+* ``inverse-sigma`` — the paper: V_max(σ) = V_MAX/σ, V_MAX the max speed gossiped by the robot
+  with σ = 1.
+* ``headway`` — ours: a reservation schedule at the conflict point. Robot q may reach the conflict
+  point no earlier than its predecessor's scheduled time plus a time headway,
+
+      t_1 = s_1 / V_1,   t_q = max(s_q / V_q, t_{q−1} + h_q),
+      h_q = headway_s + (L_{q−1} + L_q) / (2 V_{q−1}),
+
+  (s progress to the conflict point, V gossiped max speed, L footprint length), and drives no faster
+  than s_q / t_q to meet that time. The first robot is never slowed, robots far behind are slowed
+  only as much as needed, and the spacing at the bottleneck is about one body length plus
+  ``headway_s`` of travel: close to the physical flow limit, without the V_MAX/σ crawl of late turns.
+  A robot past the conflict point is never capped.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from agentd.priority.conflict import Fleet
+from agentd.priority.sigma import Conflict
+
+SpeedPolicy = Callable[[Conflict, Fleet, int, float], float]
+
+SPEED_POLICIES: dict[str, SpeedPolicy] = {}
+
+
+def speed_policy(name: str) -> Callable[[SpeedPolicy], SpeedPolicy]:
+    def register(fn: SpeedPolicy) -> SpeedPolicy:
+        SPEED_POLICIES[name] = fn
+        return fn
+
+    return register
+
+
+def get_speed_policy(name: str) -> SpeedPolicy:
+    try:
+        return SPEED_POLICIES[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown speed policy {name!r}; known: {', '.join(sorted(SPEED_POLICIES))}"
+        ) from None
+
+
+@speed_policy("inverse-sigma")
+def inverse_sigma(conflict: Conflict, fleet: Fleet, me: int, headway_s: float) -> float:
+    """V_MAX/σ (the paper)."""
+    sigma = conflict.order.index(me) + 1
+    v_max = float(fleet.max_speed[conflict.order[0]])
+    return v_max / sigma
+
+
+@speed_policy("headway")
+def headway(conflict: Conflict, fleet: Fleet, me: int, headway_s: float) -> float:
+    """Time-headway reservation at the conflict point (see module docs)."""
+    s = conflict.progress
+    t_prev = -math.inf
+    prev = -1
+    for i in conflict.order:
+        v = max(float(fleet.max_speed[i]), 1e-3)
+        own = max(float(s[i]), 0.0) / v
+        if prev < 0:
+            t = own
+        else:
+            h = headway_s + 0.5 * (fleet.length[prev] + fleet.length[i]) / max(
+                float(fleet.max_speed[prev]), 1e-3
+            )
+            t = max(own, t_prev + h)
+        if i == me:
+            if s[i] <= 0.0 or t <= 0.0:
+                return math.inf
+            return float(s[i]) / t
+        t_prev, prev = t, i
+    return math.inf
