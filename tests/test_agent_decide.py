@@ -1,0 +1,313 @@
+"""``decide(observation, memory)`` (agentd.agent) on a tiny world: a 10 × 4 m box of walls with a
+straight two-node navigation graph along its middle.
+
+Contracts checked: deterministic and pure, stops at the goal, never drives faster than it can stop
+before a wall, degrades to a stop (never an exception) on bad input, stays within the configured
+limits, and makes progress toward the goal in the open.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from agentd.agent import Memory, Observation, RobotSpec, WorldModel, decide
+from agentd.core.config import load_robot_config
+from agentd.core.types import Command, Pose, RobotState, Twist
+from agentd.planner.obstacles import WallCloud
+from agentd.sim.collision import footprint_polygons, robot_wall_contacts
+from agentd.sim.kinematics import KinematicState, step
+from agentd.sim.simulator import SimRobot, simulate
+from agentd.world import ConflictZone, NavGraph
+
+DT = 0.025
+BOX = np.array([[0.0, 0.0, 10.0, 0.0], [10.0, 0.0, 10.0, 4.0], [10.0, 4.0, 0.0, 4.0], [0.0, 4.0, 0.0, 0.0]])
+LINE = NavGraph.from_arrays([[1.0, 2.0], [9.0, 2.0]], [[0, 1]])
+ZONE = ConflictZone("mid", np.array([[4.5, 1.0], [5.5, 1.0], [5.5, 3.0], [4.5, 3.0]]), "passage")
+REST = Twist()
+PLANNERS = ["only-local", "snupi"]
+KINDS = ["jackal", "spot", "f110"]
+
+
+def world(walls: np.ndarray = BOX, graph: NavGraph = LINE, zones: tuple = ()) -> WorldModel:
+    return WorldModel("box", walls, WallCloud.from_segments(walls), graph, zones=zones)
+
+
+OPEN = world()
+
+
+def spec_of(planner: str = "only-local", kind: str = "jackal", rid: str = "r0") -> RobotSpec:
+    return RobotSpec(rid, load_robot_config(kind), planner=planner)
+
+
+def state(spec: RobotSpec, pose: Pose, twist: Twist = REST) -> RobotState:
+    return RobotState(spec.robot_id, pose, twist, spec.footprint, spec.limits.max_speed)
+
+
+def observe(
+    spec: RobotSpec,
+    pose: Pose,
+    goal: tuple[float, float] | None,
+    w: WorldModel = OPEN,
+    twist: Twist = REST,
+    others: tuple[RobotState, ...] = (),
+    t: float = 0.0,
+) -> Observation:
+    return Observation(t, state(spec, pose, twist), others, goal, spec, w, DT)
+
+
+def same(a: Any, b: Any) -> bool:
+    """Deep equality of memory values: dataclasses field by field, arrays by value (NaN = NaN)."""
+    if dataclasses.is_dataclass(a) and not isinstance(a, type):
+        return type(a) is type(b) and all(
+            same(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a)
+        )
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return (
+            isinstance(a, np.ndarray)
+            and isinstance(b, np.ndarray)
+            and a.shape == b.shape
+            and bool(np.array_equal(a, b, equal_nan=True))
+        )
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+    if isinstance(a, (tuple, list)):
+        return type(a) is type(b) and len(a) == len(b) and all(same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return bool(a == b)
+
+
+def closed_loop(
+    spec: RobotSpec,
+    start: Pose,
+    goal: tuple[float, float] | None,
+    w: WorldModel,
+    steps: int,
+    twist: Twist = REST,
+) -> tuple[list[KinematicState], list[Command], list[Memory]]:
+    """Drive one robot with decide + the kinematic model; states[k] is the state after step k."""
+    ks = KinematicState(start, twist)
+    mem = Memory()
+    states, cmds, mems = [], [], []
+    for k in range(steps):
+        obs = Observation(k * DT, state(spec, ks.pose, ks.twist), (), goal, spec, w, DT)
+        cmd, mem = decide(obs, mem)
+        ks = step(ks, cmd, spec.limits, spec.model, DT)
+        states.append(ks)
+        cmds.append(cmd)
+        mems.append(mem)
+    return states, cmds, mems
+
+
+def busy_observation(planner: str) -> tuple[Observation, Memory]:
+    """A robot in motion near a conflict zone with another robot coming the other way, and the
+    memory it has after a few cycles (a plan, a carrot index, σ views)."""
+    spec = spec_of(planner)
+    other_spec = spec_of(planner, rid="r1")
+    w = world(zones=(ZONE,))
+    other = state(other_spec, Pose(7.0, 2.1, math.pi), Twist(0.8, 0.0, 0.0))
+    mem = Memory()
+    ks = KinematicState(Pose(2.0, 1.9, 0.1), Twist(0.6, 0.0, 0.0))
+    obs = None
+    for k in range(6):
+        obs = Observation(k * DT, state(spec, ks.pose, ks.twist), (other,), (8.5, 2.0), spec, w, DT)
+        cmd, mem = decide(obs, mem)
+        ks = step(ks, cmd, spec.limits, spec.model, DT)
+    obs = Observation(6 * DT, state(spec, ks.pose, ks.twist), (other,), (8.5, 2.0), spec, w, DT)
+    return obs, mem
+
+
+# --------------------------------------------------------------------------- determinism, purity
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_decide_is_deterministic(planner: str) -> None:
+    obs, mem = busy_observation(planner)
+    c1, m1 = decide(obs, mem)
+    c2, m2 = decide(obs, mem)
+    assert c1 == c2
+    assert same(m1, m2)
+    # a fresh start is deterministic too
+    c3, m3 = decide(obs, Memory())
+    c4, m4 = decide(obs, Memory())
+    assert c3 == c4 and same(m3, m4)
+    assert m1.plan is not None and m1.status == m2.status
+
+
+def test_busy_observation_exercises_the_priority_layer() -> None:
+    obs, mem = busy_observation("snupi")
+    _, out = decide(obs, mem)
+    assert out.priority is not None
+    assert out.priority.sigma_views.get("mid") is not None
+    assert set(out.priority.sigma_views["mid"]) == {"r0", "r1"}
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_decide_is_pure(planner: str) -> None:
+    obs, mem = busy_observation(planner)
+    mem_before = copy.deepcopy(mem)
+    obs_before = copy.deepcopy(obs)
+    _, out = decide(obs, mem)
+    assert same(mem, mem_before), "decide changed its input memory"
+    for name in ("t", "own", "others", "goal", "dt"):
+        assert same(getattr(obs, name), getattr(obs_before, name)), f"decide changed obs.{name}"
+    w, w0 = obs.world, obs_before.world
+    assert same(w.walls, w0.walls) and same(w.cloud.points, w0.cloud.points)
+    assert same(w.graph.nodes, w0.graph.nodes) and same(w.graph.edges, w0.graph.edges)
+    assert same(w.zones, w0.zones)
+    # feeding the output back in must not change the earlier output either, also when what the
+    # robot sees changes (the other robot gone, the goal moved)
+    for nxt in (obs, dataclasses.replace(obs, others=()), dataclasses.replace(obs, goal=(9.0, 1.5))):
+        out_before = copy.deepcopy(out)
+        decide(nxt, out)
+        assert same(out, out_before), "decide changed its input memory"
+
+
+# --------------------------------------------------------------------------- goal
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize("offset", [0.0, 0.1])
+def test_at_goal_commands_zero_and_arrives(planner: str, offset: float) -> None:
+    spec = spec_of(planner)
+    cmd, mem = decide(observe(spec, Pose(8.5 - offset, 2.0, 0.0), (8.5, 2.0)), Memory())
+    assert cmd.is_zero()
+    assert mem.arrived
+    # a new goal forgets the arrival
+    _, mem2 = decide(observe(spec, Pose(8.5 - offset, 2.0, 0.0), (2.0, 2.0)), mem)
+    assert not mem2.arrived
+
+
+def test_at_goal_while_moving_brakes() -> None:
+    spec = spec_of()
+    cmd, mem = decide(observe(spec, Pose(8.5, 2.0, 0.0), (8.5, 2.0), twist=Twist(1.0, 0.0, 0.0)), Memory())
+    assert mem.arrived
+    assert 0.0 <= cmd.vx < 1.0 and cmd.omega == 0.0 and cmd.vy == 0.0
+
+
+# --------------------------------------------------------------------------- safety against walls
+
+
+WALL_X = 5.0
+SPLIT = np.vstack([BOX, [[WALL_X, 0.0, WALL_X, 4.0]]])  # a wall across the box: the goal is behind it
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize(
+    ("kind", "v0"),
+    [("jackal", 0.0), ("jackal", 0.5), ("jackal", 1.0), ("spot", 0.0), ("f110", 0.0), ("f110", 1.0)],
+)
+def test_facing_a_wall_never_drives_into_it(planner: str, kind: str, v0: float) -> None:
+    spec = spec_of(planner, kind)
+    fp = spec.footprint
+    free0 = 0.3  # front edge 0.3 m before the wall
+    assert v0**2 / (2 * spec.limits.max_decel) < free0  # it can stop in time
+    w = world(SPLIT)
+    start = Pose(WALL_X - free0 - fp.front, 2.0, 0.0)
+    states, cmds, _ = closed_loop(spec, start, (8.5, 2.0), w, 200, Twist(v0, 0.0, 0.0))
+    for k, ks in enumerate(states):
+        pose = np.array([[ks.pose.x, ks.pose.y, ks.pose.theta]])
+        assert robot_wall_contacts(pose, [fp], SPLIT) == set(), f"footprint hits a wall at step {k}"
+        # the speed it drives at can always be stopped within the free distance to the wall
+        free = WALL_X - footprint_polygons(pose, [fp])[0][:, 0].max()
+        v = max(ks.twist.vx, 0.0)
+        assert v * v / (2 * spec.limits.max_decel) <= free + 1e-9, f"cannot stop in time at step {k}"
+    assert all(math.isfinite(c.vx) and math.isfinite(c.omega) for c in cmds)
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize(
+    ("pose", "twist"),
+    [
+        (Pose(math.nan, 2.0, 0.0), Twist()),
+        (Pose(3.0, math.nan, 0.0), Twist()),
+        (Pose(3.0, 2.0, math.inf), Twist()),
+        (Pose(3.0, 2.0, 0.0), Twist(math.nan, 0.0, 0.0)),
+        (Pose(3.0, 2.0, 0.0), Twist(0.5, 0.0, math.inf)),
+    ],
+)
+def test_invalid_own_state_stops(planner: str, pose: Pose, twist: Twist) -> None:
+    cmd, mem = decide(observe(spec_of(planner), pose, (8.5, 2.0), twist=twist), Memory())
+    assert cmd == Command()
+    assert mem.status == "invalid-own-state"
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_no_goal_stops(planner: str) -> None:
+    spec = spec_of(planner)
+    cmd, mem = decide(observe(spec, Pose(3.0, 2.0, 0.0), None), Memory())
+    assert cmd.is_zero()
+    assert mem.status == "no-goal"
+    cmd, _ = decide(observe(spec, Pose(3.0, 2.0, 0.0), None, twist=Twist(1.0, 0.0, 0.3)), Memory())
+    assert 0.0 <= cmd.vx < 1.0 and cmd.vy == 0.0 and cmd.omega == 0.0
+    # closed loop: it comes to rest without ever speeding up
+    states, _, _ = closed_loop(spec, Pose(3.0, 2.0, 0.0), None, OPEN, 60, Twist(1.5, 0.0, 0.0))
+    speeds = [1.5] + [s.twist.vx for s in states]
+    assert all(b <= a + 1e-12 for a, b in itertools.pairwise(speeds))
+    assert speeds[-1] == 0.0
+
+
+SPLIT_GRAPH = NavGraph.from_arrays([[1.0, 2.0], [4.0, 2.0], [6.0, 2.0], [9.0, 2.0]], [[0, 1], [2, 3]])
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize("v0", [0.0, 1.0])
+def test_unreachable_goal_stops_with_no_path(planner: str, v0: float) -> None:
+    spec = spec_of(planner)
+    w = world(graph=SPLIT_GRAPH)
+    cmd, mem = decide(observe(spec, Pose(2.0, 2.0, 0.0), (8.0, 2.0), w, Twist(v0, 0.0, 0.0)), Memory())
+    assert mem.status == "no-path"
+    assert cmd.omega == 0.0 and cmd.vy == 0.0
+    assert cmd.is_zero() if v0 == 0.0 else 0.0 <= cmd.vx < v0
+    # and it keeps saying so, without raising, on the next cycles
+    states, _, mems = closed_loop(spec, Pose(2.0, 2.0, 0.0), (8.0, 2.0), w, 20, Twist(v0, 0.0, 0.0))
+    assert {m.status for m in mems} == {"no-path"}
+    assert math.hypot(states[-1].pose.x - 2.0, states[-1].pose.y - 2.0) < 0.2
+
+
+# --------------------------------------------------------------------------- limits, progress
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("theta0", [0.0, math.pi, math.pi / 2])
+def test_commands_stay_within_limits(planner: str, kind: str, theta0: float) -> None:
+    spec = spec_of(planner, kind)
+    lim = spec.limits
+    _, cmds, _ = closed_loop(spec, Pose(3.0, 2.0, theta0), (8.5, 2.0), OPEN, 240)
+    for k, c in enumerate(cmds):
+        assert abs(c.vx) <= lim.max_speed + 1e-9, f"step {k}: vx {c.vx}"
+        assert abs(c.omega) <= lim.max_omega + 1e-9, f"step {k}: omega {c.omega}"
+        assert abs(c.vy) <= lim.max_lateral_speed + 1e-9, f"step {k}: vy {c.vy}"
+        assert math.hypot(c.vx, c.vy) <= lim.max_speed + 1e-9
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize("theta0", [0.0, math.pi])
+def test_drives_toward_the_goal_in_the_open(planner: str, theta0: float) -> None:
+    start, goal = Pose(1.5, 2.0, theta0), (8.5, 2.0)
+    rec = simulate(OPEN, [SimRobot(spec_of(planner), start, goal)], time_limit=2.0)
+    d0 = math.hypot(goal[0] - start.x, goal[1] - start.y)
+    d1 = math.hypot(goal[0] - rec.poses[-1, 0, 0], goal[1] - rec.poses[-1, 0, 1])
+    assert d1 < d0 - 0.5
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize("kind", KINDS)
+def test_straight_open_run_arrives(planner: str, kind: str) -> None:
+    start, goal = Pose(1.5, 2.0, 0.0), (8.5, 2.0)
+    rec = simulate(OPEN, [SimRobot(spec_of(planner, kind), start, goal)], time_limit=30.0)
+    assert rec.ended_by == "all_arrived"
+    assert math.hypot(*(rec.poses[-1, 0, :2] - np.array(goal))) < rec.success_radius
+    walls_hit = [robot_wall_contacts(p, rec.footprints, BOX) for p in rec.poses]
+    assert not any(walls_hit)

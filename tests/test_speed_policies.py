@@ -1,0 +1,214 @@
+"""Speed policies (agentd.priority.speed): how a turn σ becomes a speed cap.
+
+``inverse-sigma`` is checked against V_MAX/σ with V_MAX the first robot's gossiped max speed;
+``headway`` against the reservation schedule of the module docstring,
+
+    t_1 = s_1 / V_1,   t_q = max(s_q / V_q, t_{q−1} + h_q),   h_q = headway_s + (L_{q−1} + L_q) / (2 V_{q−1}),
+
+re-implemented here from the formula.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pydantic import ValidationError
+
+from agentd.core.config import ConfigError, PriorityConfig, load_robot_config
+from agentd.priority.conflict import Fleet
+from agentd.priority.sigma import Conflict
+from agentd.priority.speed import SPEED_POLICIES, get_speed_policy, headway, inverse_sigma, speed_policy
+
+
+def make(
+    order: list[int], s: list[float], vmax: list[float], length: list[float] | None = None
+) -> tuple[Conflict, Fleet]:
+    m = len(s)
+    length = length if length is not None else [0.5] * m
+    fleet = Fleet(
+        ids=tuple(f"r{i}" for i in range(m)),
+        xy=np.zeros((m, 2)),
+        heading=np.zeros(m),
+        speed=np.zeros(m),
+        max_speed=np.array(vmax, dtype=float),
+        length=np.array(length, dtype=float),
+    )
+    s_arr = np.array(s, dtype=float)
+    conflict = Conflict("z", tuple(order), s_arr, np.exp(-s_arr / fleet.max_speed), np.zeros(m, bool))
+    return conflict, fleet
+
+
+def doc_schedule(conflict: Conflict, fleet: Fleet, headway_s: float) -> dict[int, float]:
+    """The docstring's reservation times t_q per fleet index, literally."""
+    t: dict[int, float] = {}
+    prev = None
+    for i in conflict.order:
+        own = float(conflict.progress[i]) / float(fleet.max_speed[i])
+        if prev is None:
+            t[i] = own
+        else:
+            h = headway_s + (fleet.length[prev] + fleet.length[i]) / (2.0 * fleet.max_speed[prev])
+            t[i] = max(own, t[prev] + h)
+        prev = i
+    return t
+
+
+# --------------------------------------------------------------------------- inverse-sigma
+
+
+def test_inverse_sigma_uses_the_first_robots_max_speed() -> None:
+    conflict, fleet = make([2, 0, 1], s=[1.0, 2.0, 0.5], vmax=[1.0, 2.0, 1.5])
+    assert inverse_sigma(conflict, fleet, 2, 0.3) == pytest.approx(1.5)
+    assert inverse_sigma(conflict, fleet, 0, 0.3) == pytest.approx(1.5 / 2)
+    assert inverse_sigma(conflict, fleet, 1, 0.3) == pytest.approx(1.5 / 3)
+    assert get_speed_policy("inverse-sigma") is inverse_sigma
+
+
+@settings(max_examples=200, deadline=None)
+@given(data=st.data())
+def test_inverse_sigma_property(data: st.DataObject) -> None:
+    m = data.draw(st.integers(min_value=2, max_value=8))
+    order = data.draw(st.permutations(list(range(m))))
+    vmax = data.draw(st.lists(st.floats(0.2, 5.0), min_size=m, max_size=m))
+    s = data.draw(st.lists(st.floats(-3.0, 10.0), min_size=m, max_size=m))
+    conflict, fleet = make(order, s, vmax)
+    for q, me in enumerate(order, start=1):
+        assert inverse_sigma(conflict, fleet, me, 0.3) == pytest.approx(vmax[order[0]] / q, rel=1e-12)
+
+
+# --------------------------------------------------------------------------- headway
+
+
+def test_headway_hand_example() -> None:
+    # V = 1 m/s, L = 0.5 m, headway 0.3 s: t1 = 1, h = 0.3 + 0.5 = 0.8, t2 = max(1.2, 1.8) = 1.8
+    conflict, fleet = make([0, 1], s=[1.0, 1.2], vmax=[1.0, 1.0])
+    assert headway(conflict, fleet, 0, 0.3) >= 1.0 - 1e-12
+    assert headway(conflict, fleet, 1, 0.3) == pytest.approx(1.2 / 1.8)
+    # far enough behind: not slowed (own time 5 > 1.8)
+    conflict, fleet = make([0, 1], s=[1.0, 5.0], vmax=[1.0, 1.0])
+    assert headway(conflict, fleet, 1, 0.3) == pytest.approx(1.0)
+
+
+def test_headway_uses_the_predecessors_speed_and_both_lengths() -> None:
+    # h = 0.5 + (1.0 + 0.6) / (2 · 2.0) = 0.9; t1 = 2/2 = 1, t2 = max(1/1, 1.9) = 1.9
+    conflict, fleet = make([0, 1], s=[2.0, 1.0], vmax=[2.0, 1.0], length=[1.0, 0.6])
+    assert headway(conflict, fleet, 1, 0.5) == pytest.approx(1.0 / 1.9)
+
+
+def test_headway_past_the_conflict_point_is_never_capped() -> None:
+    conflict, fleet = make([0, 1, 2], s=[2.0, -0.3, 1.0], vmax=[1.0, 1.0, 1.0])
+    assert headway(conflict, fleet, 1, 0.3) == math.inf
+    conflict, fleet = make([1, 0], s=[0.5, -0.01], vmax=[1.0, 1.0])
+    assert headway(conflict, fleet, 1, 0.3) == math.inf
+
+
+def test_headway_for_a_robot_not_in_the_order_is_uncapped() -> None:
+    conflict, fleet = make([0, 1], s=[1.0, 1.0, 1.0], vmax=[1.0, 1.0, 1.0])
+    assert headway(conflict, fleet, 2, 0.3) == math.inf
+
+
+@st.composite
+def conflicts(draw: st.DrawFn, allow_passed: bool) -> tuple[Conflict, Fleet, float]:
+    m = draw(st.integers(min_value=2, max_value=8))
+    order = draw(st.permutations(list(range(m))))
+    ahead = st.floats(1e-3, 12.0)  # not denormal-close to the point: s/t must not underflow
+    progress = st.one_of(st.floats(-3.0, 0.0), ahead) if allow_passed else ahead
+    s = draw(st.lists(progress, min_size=m, max_size=m))
+    vmax = draw(st.lists(st.floats(0.2, 4.0), min_size=m, max_size=m))
+    length = draw(st.lists(st.floats(0.2, 1.5), min_size=m, max_size=m))
+    h = draw(st.floats(0.0, 3.0))
+    conflict, fleet = make(order, s, vmax, length)
+    return conflict, fleet, h
+
+
+@settings(max_examples=300, deadline=None)
+@given(c=conflicts(allow_passed=True))
+def test_headway_spaces_arrivals(c: tuple[Conflict, Fleet, float]) -> None:
+    conflict, fleet, h_s = c
+    s, v, length = conflict.progress, fleet.max_speed, fleet.length
+    caps = {i: headway(conflict, fleet, i, h_s) for i in conflict.order}
+    doc = doc_schedule(conflict, fleet, h_s)
+    first = conflict.order[0]
+    assert caps[first] == math.inf or caps[first] >= v[first] - 1e-9
+    for q, i in enumerate(conflict.order):
+        if s[i] <= 0.0:
+            assert caps[i] == math.inf  # past the conflict point: never capped
+            continue
+        assert 0.0 < caps[i] <= v[i] * (1 + 1e-12)  # only ever slows down
+        if q == 0:
+            continue
+        prev = conflict.order[q - 1]
+        arrival = s[i] / caps[i]
+        h = h_s + (length[prev] + length[i]) / (2.0 * v[prev])
+        assert arrival >= doc[prev] + h - 1e-9
+        if s[prev] > 0.0:  # the predecessor's own arrival under its cap, plus the headway
+            assert arrival >= s[prev] / caps[prev] + h - 1e-9
+
+
+@settings(max_examples=300, deadline=None)
+@given(c=conflicts(allow_passed=False))
+def test_headway_slows_only_as_much_as_needed(c: tuple[Conflict, Fleet, float]) -> None:
+    """With everyone before the conflict point, the cap meets the docstring's t_q exactly."""
+    conflict, fleet, h_s = c
+    doc = doc_schedule(conflict, fleet, h_s)
+    for i in conflict.order:
+        cap = headway(conflict, fleet, i, h_s)
+        expected = float(conflict.progress[i]) / doc[i]
+        assert cap == pytest.approx(expected, rel=1e-9)
+
+
+# --------------------------------------------------------------------------- registry and config
+
+
+def test_unknown_policy_lists_the_known_ones() -> None:
+    with pytest.raises(ValueError) as err:
+        get_speed_policy("warp-drive")
+    msg = str(err.value)
+    assert "warp-drive" in msg
+    for name in ("headway", "inverse-sigma"):
+        assert name in msg
+    assert set(SPEED_POLICIES) >= {"headway", "inverse-sigma"}
+
+
+def test_config_rejects_unknown_speed_policy() -> None:
+    with pytest.raises(ConfigError) as err:
+        load_robot_config("jackal", ["priority.speed_policy=warp-drive"])
+    msg = str(err.value)
+    # names the file, the section and key, the bad value and the known policies
+    assert "jackal.yaml" in msg and "priority" in msg and "speed_policy" in msg and "warp-drive" in msg
+    assert "headway" in msg and "inverse-sigma" in msg
+    with pytest.raises(ValidationError):
+        PriorityConfig(speed_policy="warp-drive")
+
+
+@pytest.mark.parametrize("name", ["headway", "inverse-sigma"])
+def test_config_accepts_known_speed_policies(name: str) -> None:
+    cfg = load_robot_config("jackal", [f"priority.speed_policy={name}"])
+    assert cfg.priority.speed_policy == name
+    assert get_speed_policy(cfg.priority.speed_policy) is SPEED_POLICIES[name]
+
+
+def test_default_policy_is_registered() -> None:
+    assert PriorityConfig().speed_policy in SPEED_POLICIES
+
+
+def test_registered_policy_becomes_valid_in_config() -> None:
+    name = "test-constant-cap"
+    assert name not in SPEED_POLICIES
+    with pytest.raises(ValidationError):
+        PriorityConfig(speed_policy=name)
+    try:
+
+        @speed_policy(name)
+        def constant(conflict: Conflict, fleet: Fleet, me: int, headway_s: float) -> float:
+            return 0.25
+
+        assert PriorityConfig(speed_policy=name).speed_policy == name
+        conflict, fleet = make([0, 1], s=[1.0, 1.0], vmax=[1.0, 1.0])
+        assert get_speed_policy(name)(conflict, fleet, 1, 0.3) == 0.25
+    finally:
+        SPEED_POLICIES.pop(name, None)
