@@ -114,6 +114,7 @@ class Memory:
     turning: bool = False
     arrived: bool = False
     status: str = "idle"
+    backup_until: float = -math.inf  # s, the end of a back-off manoeuvre
     priority: Any = None  # owned by the planner's priority policy
     last_curvature: float = 0.0
 
@@ -265,27 +266,54 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     weights = pcfg.weights.model_dump()
     scored = score(ro, target, weights)
     best = int(np.argmin(scored.total))
+    pinned = not math.isfinite(scored.total[best]) or ro.length[best] < max(0.1, stop_d + 0.05)
+    if memory.backup_until > obs.t or (pinned and v <= 0.05):
+        # recovery: a robot that can turn in place turns toward the carrot if that is safe;
+        # otherwise it backs off a little (straight back, slowly) if the way behind is free
+        if (
+            memory.backup_until <= obs.t
+            and spec.can_turn_in_place
+            and abs(bearing) > 0.15
+            and _rotation_free(pts, spec)
+        ):
+            return _rotate_command(obs, bearing), replace(memory, status="pinned-turn")
+        rear = _rear_free(np.concatenate((pts, pred)) if pred.size else pts, spec, pcfg.obstacle_margin)
+        if (rear >= 0.15 and own.twist.vx <= 1e-9) or (memory.backup_until > obs.t and rear >= 0.1):
+            until = memory.backup_until if memory.backup_until > obs.t else obs.t + BACKUP_S
+            back = -min(BACKUP_SPEED, lim.max_speed)
+            return Command(back, 0.0, 0.0), replace(memory, backup_until=until, status="backing-off")
+        if memory.backup_until > obs.t:
+            memory = replace(memory, backup_until=-math.inf)
     if not math.isfinite(scored.total[best]):
-        # no free arc: halt; a robot that can turn in place turns toward the carrot if it is safe
-        if spec.can_turn_in_place and v <= 0.1 and abs(bearing) > 0.2 and _rotation_free(pts, spec):
-            return _rotate_command(obs, bearing), replace(memory, status="blocked-turn")
         return _stop_command(obs), replace(memory, status="blocked")
 
     c = float(ro.curvature[best])
-    if (
-        spec.can_turn_in_place
-        and ro.length[best] < max(0.1, stop_d + 0.05)
-        and v <= 0.1
-        and abs(bearing) > 0.15
-        and _rotation_free(pts, spec)
-    ):
-        # pinned (e.g. nose against a door jamb): the best arc goes nowhere, so face the carrot first
-        return _rotate_command(obs, bearing), replace(memory, status="pinned-turn")
     v_max = min(lim.max_speed, cap, obs.world.graph.max_speed_near(pos))
     if abs(c) > 1e-9:
         v_max = min(v_max, lim.max_omega / abs(c))
     v_cmd = time_optimal_speed(v, float(ro.length[best]), v_max, lim.max_accel, lim.max_decel, obs.dt)
+    w_now = own.twist.omega
+    if spec.can_turn_in_place and abs(v_cmd * c - w_now) > lim.max_alpha * obs.dt * 1.5 and v <= 0.3:
+        # still spinning from a turn in place: the yaw rate cannot follow this arc yet, and driving
+        # on while it winds down would leave the checked arc; settle the yaw rate first
+        return Command(_brake(v, spec, obs.dt), 0.0, v_cmd * c), replace(memory, status="settle-yaw")
     return Command(v_cmd, 0.0, v_cmd * c), replace(memory, status="goto", last_curvature=c)
+
+
+BACKUP_S = 0.8  # s a pinned robot backs off for
+BACKUP_SPEED = 0.25  # m/s
+
+
+def _rear_free(pts: np.ndarray, spec: RobotSpec, margin: float) -> float:
+    """Free distance (m) straight backwards for the footprint inflated by ``margin`` (body frame)."""
+    if pts.size == 0:
+        return math.inf
+    rear = spec.footprint.rear - margin
+    w = spec.footprint.half_width + margin
+    behind = (pts[:, 0] <= rear) & (np.abs(pts[:, 1]) <= w)
+    if not behind.any():
+        return math.inf
+    return float(np.min(rear - pts[behind, 0]))
 
 
 def _rotation_free(pts: np.ndarray, spec: RobotSpec) -> bool:

@@ -267,23 +267,7 @@ def test_errors_exit_2_with_a_clear_message(
         assert needle in msg, f"{needle!r} not in the error message: {msg!r}"
 
 
-#: Config validation errors print the file on one line and each bad key on its own indented line
-#: (``agentd.core.config._format_validation_error``), which breaks the one-line rule.
-MULTILINE_CONFIG_ERRORS = pytest.mark.xfail(
-    strict=True,
-    reason="ConfigError messages for invalid robot configs span several lines (agentd/core/config.py)",
-)
-
-
-@pytest.mark.parametrize(
-    "case",
-    [
-        pytest.param(c, marks=MULTILINE_CONFIG_ERRORS)
-        if c in ("unknown-config-key", "unknown-speed-policy")
-        else c
-        for c in ERRORS
-    ],
-)
+@pytest.mark.parametrize("case", list(ERRORS))
 def test_error_message_is_one_line(
     case: str, error_runs: dict[str, subprocess.CompletedProcess[str]]
 ) -> None:

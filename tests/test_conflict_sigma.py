@@ -257,3 +257,12 @@ def test_every_robot_computes_the_same_order(
     if reference is not None:
         assert len(set(reference)) == len(reference)
         assert set(reference) == set(members(states))
+
+
+def test_valuation_ranks_by_arrival_time_for_slow_robots() -> None:
+    # regression: valuations were clipped at 50 s, so slow robots far out tied and fell to the id rule
+    far = rs("a", 5.0, 8.9, SOUTH, vmax=0.05)  # 3.9 m to the centroid: 78 s
+    near = rs("b", 5.0, 2.0, NORTH, vmax=0.05)  # 3.0 m: 60 s
+    assert order_ids([far, near]) == ("b", "a")
+    z = valuations(np.array([3.0, 3.9]), np.array([0.05, 0.05]))
+    assert z[0] > z[1]

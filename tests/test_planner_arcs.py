@@ -54,11 +54,22 @@ def test_curved_rectangle_side_hit() -> None:
     assert fpl(0.5, [p]) == pytest.approx(expected, abs=1e-9)
 
 
-def test_obstacle_behind_and_beside_is_ignored() -> None:
+def test_obstacle_behind_is_ignored() -> None:
     assert fpl(0.0, [(-1.0, 0.0)]) == pytest.approx(10.0)
     assert fpl(0.5, [(-0.5, 0.0)]) == pytest.approx(10.0)
-    # beside the front half on the outer side of a right turn: the body turns away from it
-    assert fpl(-0.5, [(0.1, 0.3)]) == pytest.approx(10.0)
+    # beside the robot, well clear of the outer side: the body turns away from it
+    assert fpl(-0.5, [(0.1, 0.5)]) == pytest.approx(10.0)
+
+
+def test_rear_corner_swing_hits_point_beside_the_rear() -> None:
+    # turning left (R = 1) next to a wall point 2 cm right of the rear half: the outer rear corner
+    # swings out into it after ψ = θ + acos((R + w)/ρ)
+    p = (-0.1, -0.22)
+    rho = math.hypot(p[0], 1.0 - p[1])
+    theta = math.atan2(p[0], 1.0 - p[1])
+    expected = 1.0 * (theta + math.acos(1.2 / rho))
+    assert fpl(1.0, [p]) == pytest.approx(expected, abs=1e-9)
+    assert 0.0 < expected < 0.3
 
 
 def test_cap_applies() -> None:
@@ -100,11 +111,14 @@ def _brute_force_fpl(c: float, p: np.ndarray, body: Body, cap: float, ds: float 
 @settings(max_examples=150, deadline=None)
 @given(
     c=st.floats(-2.5, 2.5).filter(lambda v: abs(v) > 1e-3),
-    px=st.floats(0.35, 3.0),
+    px=st.floats(-0.3, 3.0),
     py=st.floats(-2.0, 2.0),
 )
 def test_curved_free_path_matches_brute_force(c: float, px: float, py: float) -> None:
     p = np.array([px, py])
+    inside = RECT.rear <= px <= RECT.front and abs(py) <= RECT.half_width
+    if inside:
+        return  # a point inside the body now is a collision, not a free-path question
     cap = min(3.0, math.pi / abs(c) * 0.5)  # quarter circle, as the planner caps arcs
     analytic = fpl(c, [tuple(p)], RECT, cap)
     brute = _brute_force_fpl(c, p, RECT, cap)

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from agentd.world import MapData, MapError, list_bundled_maps, load_map, load_navgraph, load_vectormap
+from tests.shared_data import SHARED_MAPS
 
-MAPS = Path("/work/shared/data/maps")
+MAPS = SHARED_MAPS
 
 # (folder, wall segments after dropping zero-length ones, nodes, edges). Line counts of the files:
 # GDC3 has 6444 lines of which 797 are zero-length segments; door has 21 lines, 2 zero-length.

@@ -22,8 +22,9 @@ from agentd.world import (
     NoPathError,
     load_navgraph,
 )
+from tests.shared_data import SHARED_MAPS
 
-MAPS = Path("/work/shared/data/maps")
+MAPS = SHARED_MAPS
 
 
 def _write_v2(tmp_path: Path, nodes: list[Any], edges: list[Any], name: str = "g.navigation.json") -> Path:

@@ -19,8 +19,9 @@ from agentd.world import (
     plot_zones,
 )
 from agentd.world.zones import clip_to_box
+from tests.shared_data import SHARED_MAPS
 
-MAPS = Path("/work/shared/data/maps")
+MAPS = SHARED_MAPS
 JACKAL_WIDTH = 0.43  # m
 
 

@@ -211,14 +211,14 @@ class RobotConfig(_Strict):
 
 
 def _format_validation_error(source: str, err: ValidationError) -> str:
-    lines = [f"{source}: invalid robot config"]
+    problems = []
     for e in err.errors():
         loc = ".".join(str(p) for p in e["loc"]) or "(top level)"
         msg = e["msg"]
         if e["type"] == "extra_forbidden":
             msg = "unknown key"
-        lines.append(f"  {loc}: {msg}")
-    return "\n".join(lines)
+        problems.append(f"{loc}: {msg}")
+    return f"{source}: invalid robot config: " + "; ".join(problems)
 
 
 def parse_override(item: str) -> tuple[list[str], Any]:

@@ -15,7 +15,9 @@ Free path length (graph_navigation's CheckObstacles, without its quirks):
   α = asin(front/ρ); the arc length to contact is R·(θ − α). Points with ρ outside
   [max(0, R − w), hypot(front, R + w)] are never swept. Points that lie beside the body (θ < α)
   are never hit moving forward and are ignored (graph_navigation blocks the arc on them).
-* points behind the base link (x < 0) are ignored, as in graph_navigation; a point inside the
+* a point beside or behind the base link can still be hit by the outer rear corner, which swings
+  outward on a curve: at radius ρ ∈ (R + w, hypot(rear, R + w)] it is touched after turning by
+  θ + acos((R + w)/ρ) (graph_navigation ignores points with x < 0 and misses this); a point inside the
   un-inflated body is a collision now and blocks every arc; a point inside only the margin band
   is judged against the physical (un-inflated) body, so the robot can still drive along or away
   from it but never into it; clearance, measured from the physical footprint, is then below the
@@ -92,22 +94,38 @@ def _polar(curvature: np.ndarray, px: np.ndarray, py: np.ndarray) -> _Polar:
     return _Polar(big_r, np.hypot(xx, dy), np.arctan2(xx, dy))
 
 
-def _curved_free_path(pol: _Polar, ahead: np.ndarray, body: Body) -> np.ndarray:
-    """Free path (m) per curved arc, inf where nothing is hit; ``ahead`` masks points with x ≥ 0."""
-    f, w = body.front, body.half_width
+def _curved_free_path(pol: _Polar, consider: np.ndarray, body: Body) -> np.ndarray:
+    """Free path (m) per curved arc, inf where nothing is hit; ``consider`` masks usable points.
+
+    Two ways a point outside the body is first touched while the body turns about the centre:
+    by the leading boundary (inner side or front edge, as in graph_navigation), or — for a point
+    just outside the outer side, beside or behind the base link — by the outer rear corner, which
+    swings outward on a curve (graph_navigation ignores points behind the base link and so misses it).
+    """
+    f, w, rr = body.front, body.half_width, body.rear
     big_r, rho, theta = pol.big_r, pol.rho, pol.theta
     r_in = big_r - w
+    r_out = big_r + w
     r2 = np.hypot(f, r_in)
-    r3 = np.hypot(f, big_r + w)
-    swept = ahead[None, :] & (rho >= np.maximum(0.0, r_in)) & (rho <= r3)
+    r3 = np.hypot(f, r_out)
+    r_rear_out = np.hypot(rr, r_out)
     safe_rho = np.maximum(rho, 1e-12)
     ratio = np.abs(r_in) / safe_rho
     alpha_side = np.arccos(np.minimum(ratio, 1.0))
     alpha_side = np.where(r_in > 0, alpha_side, np.pi - alpha_side)  # π/2 + acos((w−R)/ρ) = π − acos(..)
     alpha_front = np.arcsin(np.minimum(f / safe_rho, 1.0))
     alpha = np.where(rho < r2, alpha_side, alpha_front)
-    dtheta = theta - alpha
-    dist = np.where(swept & (dtheta >= 0.0), big_r * dtheta, np.inf)
+    lead = theta - alpha
+    lead_ok = consider[None, :] & (rho >= np.maximum(0.0, r_in)) & (rho <= r3) & (lead >= 0.0)
+    dist = np.where(lead_ok, big_r * lead, np.inf)
+    # outer rear corner: at radius ρ ∈ (R + w, hypot(rear, R + w)] the body occupies relative angles
+    # [−asin(|rear|/ρ), −acos((R + w)/ρ)]; the point enters that arc when ψ = θ + acos((R + w)/ρ)
+    ring = consider[None, :] & (rho > r_out) & (rho <= r_rear_out)
+    if ring.any():
+        gap = np.arccos(np.minimum(r_out / safe_rho, 1.0))
+        swing = theta + gap
+        swing_ok = ring & (theta < gap) & (swing >= 0.0)
+        dist = np.minimum(dist, np.where(swing_ok, big_r * swing, np.inf))
     return dist.min(axis=1)
 
 
@@ -137,13 +155,13 @@ def free_path_lengths(curvature: np.ndarray, pts: np.ndarray, body: Body, max_le
     if pts.size == 0:
         return out
     px, py = pts[:, 0], pts[:, 1]
-    ahead = px >= 0.0
+    consider = px >= body.rear
     straight = np.abs(curvature) < STRAIGHT_EPS
     if straight.any():
-        out[straight] = min(max_len, _straight_free_path(px[ahead], py[ahead], body))
+        out[straight] = min(max_len, _straight_free_path(px[consider], py[consider], body))
     if (~straight).any():
         pol = _polar(curvature[~straight], px, py)
-        out[~straight] = np.minimum(max_len, _curved_free_path(pol, ahead, body))
+        out[~straight] = np.minimum(max_len, _curved_free_path(pol, consider, body))
     return out
 
 
@@ -215,8 +233,8 @@ def rollout(
     curvature_in = curvature
     curvature = curvature.astype(np.float32)
     pts = pts.astype(np.float32)
-    # only points ahead of the base link can be hit or passed by a forward arc
-    pts = pts[pts[:, 0] >= 0.0] if pts.size else pts
+    # points behind the (inflated) rear edge can never be hit by a forward arc
+    pts = pts[pts[:, 0] >= body.rear - margin] if pts.size else pts
     keep_mask = _outside_mask(pts, body, margin) if pts.size else np.zeros(0, dtype=bool)
     kept = pts[keep_mask]
     infl = body.inflate(margin)
@@ -226,7 +244,7 @@ def rollout(
     clear = np.full(curvature.size, float(max_clearance))
     px, py = pts[:, 0], pts[:, 1]  # all points, for clearance (from the physical body)
     kx, ky = kept[:, 0], kept[:, 1]  # points outside the inflated body, for free path
-    k_ahead = kx >= 0.0
+    k_ahead = np.ones(kx.shape, dtype=bool)
     pol = _polar(curvature[curved], px, py) if curved.any() and pts.size else None
     if pts.size and straight.any():
         fpl[straight] = min(max_free_path, _straight_free_path(kx[k_ahead], ky[k_ahead], infl))

@@ -45,7 +45,7 @@ class Conflict:
 
 def valuations(progress: np.ndarray, max_speed: np.ndarray) -> np.ndarray:
     """ζ = exp(−s/V): the public valuation (1 at the conflict point, larger once past it)."""
-    return np.exp(-np.clip(progress / np.maximum(max_speed, 1e-3), -50.0, 50.0))
+    return np.exp(-np.clip(progress / np.maximum(max_speed, 1e-3), -300.0, 300.0))
 
 
 #: Deceleration (m/s²) every robot assumes for every robot when judging "unable to stop before the

@@ -161,7 +161,7 @@ def run_trials(
             recs.append(rec)
         if on_trial is not None:
             on_trial(k, m)
-    agg = aggregate(per)
+    agg = aggregate([{k: v for k, v in m.items() if k != "trial"} for m in per])
     return agg, per, recs
 
 

@@ -13,5 +13,6 @@ limits:
   max_alpha: 8.0            # rad/s²
 planner:
   obstacle_margin: 0.1
+  carrot_dist: 1.0
 localization: {source: exact}
 driver: {name: loopback}
