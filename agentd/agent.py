@@ -279,9 +279,15 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
             return _rotate_command(obs, bearing), replace(memory, status="pinned-turn")
         rear = _rear_free(np.concatenate((pts, pred)) if pred.size else pts, spec, pcfg.obstacle_margin)
         if (rear >= 0.15 and own.twist.vx <= 1e-9) or (memory.backup_until > obs.t and rear >= 0.1):
-            until = memory.backup_until if memory.backup_until > obs.t else obs.t + BACKUP_S
+            backup_s = BACKUP_S if spec.can_turn_in_place else 2.5 * BACKUP_S
+            until = memory.backup_until if memory.backup_until > obs.t else obs.t + backup_s
             back = -min(BACKUP_SPEED, lim.max_speed)
-            return Command(back, 0.0, 0.0), replace(memory, backup_until=until, status="backing-off")
+            # a car backs off with the wheels turned away from the carrot (a three-point turn),
+            # so that the next forward attempt faces the carrot better
+            c_back = 0.0 if spec.can_turn_in_place else -math.copysign(lim.max_curvature, bearing)
+            return Command(back, 0.0, back * c_back), replace(
+                memory, backup_until=until, status="backing-off"
+            )
         if memory.backup_until > obs.t:
             memory = replace(memory, backup_until=-math.inf)
     if not math.isfinite(scored.total[best]):
