@@ -31,6 +31,7 @@ from agentd.sim.scenario import (
     sample_trial,
 )
 from agentd.world import load_map
+from tests.shared_data import SHARED_MAPS
 
 BUNDLED = [
     "doorway",
@@ -43,7 +44,7 @@ BUNDLED = [
 ]
 #: Scenarios that cannot hold 10 robots of their default kind (small lab spaces, 3 × 3 m rooms).
 TEN_DO_NOT_FIT = {"doorway-lab", "intersection-lab", "hallway"}
-SOCIALGYM_DOOR = Path("/work/shared/data/maps/socialgym/door")
+SOCIALGYM_DOOR = SHARED_MAPS / "socialgym" / "door"
 REPO = Path(__file__).resolve().parent.parent
 
 
@@ -105,6 +106,55 @@ def _body(kind: str) -> tuple[float, float]:
     return math.hypot(cfg.footprint.length / 2, cfg.footprint.width / 2), cfg.planner.obstacle_margin
 
 
+def _cut_tail(path: np.ndarray, cut: float) -> list[tuple[float, float]]:
+    """The polyline without its final ``cut`` metres, walking back from its end (empty if none is left)."""
+    pts = [(float(x), float(y)) for x, y in path]
+    left = cut
+    while len(pts) >= 2:
+        (x0, y0), (x1, y1) = pts[-2], pts[-1]
+        seg = math.hypot(x1 - x0, y1 - y0)
+        if seg > left:
+            f = (seg - left) / seg
+            pts[-1] = (x0 + f * (x1 - x0), y0 + f * (y1 - y0))
+            return pts
+        left -= seg
+        pts.pop()
+    return pts if left <= 1e-12 else []
+
+
+def _dist_to_polyline(p: tuple[float, float], pts: list[tuple[float, float]]) -> float:
+    if not pts:
+        return math.inf
+    best = math.dist(p, pts[0])
+    for (x0, y0), (x1, y1) in itertools.pairwise(pts):
+        dx, dy = x1 - x0, y1 - y0
+        l2 = dx * dx + dy * dy
+        t = 0.0 if l2 == 0 else min(1.0, max(0.0, ((p[0] - x0) * dx + (p[1] - y0) * dy) / l2))
+        best = min(best, math.hypot(p[0] - x0 - t * dx, p[1] - y0 - t * dy))
+    return best
+
+
+def _route_blockers(sc: Scenario, robots: list[TrialRobot]) -> list[str]:
+    """Pairs where robot j, parked at its goal (a disc: half footprint diagonal + margin), comes closer
+    to robot i's global route (start to goal, without its final disc + half-envelope metres) than half
+    robot i's envelope (width / 2 + margin) + that disc."""
+    graph = sc.map_data().graph
+    routes = [graph.plan(r.start[:2], r.goal) for r in robots]
+    out = []
+    for i, ri in enumerate(robots):
+        cfg_i = load_robot_config(ri.kind)
+        half_env = cfg_i.footprint.width / 2 + cfg_i.planner.obstacle_margin
+        for j, rj in enumerate(robots):
+            if i == j:
+                continue
+            disc = sum(_body(rj.kind))
+            need = half_env + disc
+            d = _dist_to_polyline(rj.goal, _cut_tail(routes[i], need))
+            if d < need - 1e-9:
+                out.append(f"{rj.robot_id} parked at {rj.goal} is {d:.3f} m from the route of {ri.robot_id}")
+    return out
+
+
 def _assert_valid_trial(sc: Scenario, robots: list[TrialRobot]) -> None:
     walls = sc.walls
     poly = _outline(walls)
@@ -124,6 +174,8 @@ def _assert_valid_trial(sc: Scenario, robots: list[TrialRobot]) -> None:
         if sc.spec.goals_clear_of_starts:
             assert math.dist(a.goal, b.start[:2]) >= need - 1e-9
             assert math.dist(b.goal, a.start[:2]) >= need - 1e-9
+    if sc.spec.groups is not None:
+        assert not _route_blockers(sc, robots), f"{sc.name}: {_route_blockers(sc, robots)}"
 
 
 # ------------------------------------------------------------------------------------------ bundled
@@ -238,7 +290,68 @@ def test_expected_capacities() -> None:
     assert max_robots(load_scenario("doorway-lab"), "f110") == 3
     assert max_robots(load_scenario("intersection-lab"), "f110") == 4
     assert max_robots(load_scenario("intersection-lab"), "jackal") == 4
-    assert 4 <= max_robots(load_scenario("hallway"), "jackal") < 10
+    assert 7 <= max_robots(load_scenario("hallway"), "jackal") < 10
+    for name in ("doorway", "doorway-swap", "intersection", "intersection-4way"):
+        assert max_robots(load_scenario(name), "jackal") >= 15, name  # 10 fit with room to spare
+
+
+# ------------------------------------------------------------------------------- parked robots' way
+@pytest.mark.parametrize("name", BUNDLED)
+def test_parked_robots_do_not_block_routes(name: str) -> None:
+    """No robot parked at its goal sits on another robot's way (DESIGN.md §4), for many trials."""
+    sc = load_scenario(name)
+    m = max_robots(sc)
+    for n in (3, 5, 10):
+        if n > m:
+            continue
+        for seed in range(10):
+            robots = sample_trial(sc, n, None, seed)
+            assert len(robots) == n
+            assert not _route_blockers(sc, robots), f"{name}, n={n}, seed={seed}"
+
+
+def test_doorway_trial_2_regression() -> None:
+    """Trial 2 of a 5-robot doorway run with seed 0 put r2's goal at (2.6, −1.8), on r1's way to
+    (3.1, −4.45) through the fan of rays from the hub (2, 0): r1 could never arrive."""
+    sc = load_scenario("doorway")
+    sample_seed = int(np.random.SeedSequence([0, 2]).generate_state(1)[0])  # as the runner seeds trial 2
+    robots = sample_trial(sc, 5, None, sample_seed)
+    assert (2.6, -1.8) not in [r.goal for r in robots]
+    assert not _route_blockers(sc, robots)
+    _assert_valid_trial(sc, robots)
+    assert sample_trial(sc, 5, None, sample_seed) == robots
+
+
+def test_goals_in_a_row_on_one_route_fit_one_at_a_time(tmp_path: Path) -> None:
+    """Goals along the ray y = 0 of the doorway's right room: any robot parked there blocks the way to
+    the others, so only one fits, and asking for two is a clear error, not a bad layout."""
+    path = _copy_scenario(tmp_path, "doorway")
+    data = yaml.safe_load(path.read_text())
+    data["groups"][0]["goal"] = {"points": [[4.0, 0.0], [5.5, 0.0], [7.0, 0.0]]}
+    path.write_text(yaml.safe_dump(data))
+    sc = load_scenario(path)
+    assert max_robots(sc) == 1
+    assert len(sample_trial(sc, 1, None, 0)) == 1
+    with pytest.raises(ScenarioError, match=r"at most 1 fit.*another robot's route"):
+        sample_trial(sc, 2, None, 0)
+    # goals side by side across the way in (perpendicular to the approach) are fine
+    data["groups"][0]["goal"] = {"points": [[7.0, -2.7], [7.0, 2.7], [5.0, 0.0]]}
+    path.write_text(yaml.safe_dump(data))
+    sc = load_scenario(path)
+    assert max_robots(sc) == 3
+    _assert_valid_trial(sc, sample_trial(sc, 3, None, 0))
+
+
+def test_explicit_robots_are_not_route_checked(tmp_path: Path) -> None:
+    """An explicit list is the user's choice: goals on each other's way are kept as given."""
+    robots = [
+        {"start": [-5.0, 2.0, 0.0], "goal": [7.0, 0.0]},
+        {"start": [-5.0, -2.0, 0.0], "goal": [4.0, 0.0]},
+    ]
+    sc = load_scenario(_copy_scenario(tmp_path, "doorway", groups=None, robots=robots))
+    trial = sample_trial(sc, 2, None, 0)
+    assert [r.goal for r in trial] == [(7.0, 0.0), (4.0, 0.0)]
+    assert _route_blockers(sc, trial)  # r1 parked at (4, 0) sits on r0's way: allowed here
 
 
 def test_scenario_exposes_zones_and_gap() -> None:

@@ -277,10 +277,12 @@ def doorway_lab_outline() -> list[Point]:
 
 
 def doorway_lab_nav() -> NavBuilder:
-    """Spine y=0 between hubs (∓0.5, 0) through the gap; rays from the left hub to points on the start
-    arc (1.8 m from the gap centre) and the room's corners, from the right hub to the goals."""
+    """Spine y=0 between hubs (−0.5, 0) and (0.35, 0) through the gap; rays from the left hub to points
+    on the start arc (1.8 m from the gap centre) and the room's corners, from the right hub to the goals.
+    The right hub sits close to the wall so the rays to the outer goals pass 0.60 m from the middle goal
+    (an f110 parked there needs 0.57 m: its disc 0.37 m + half the passing car's envelope 0.20 m)."""
     nav = NavBuilder()
-    hub_l, hub_r = (-0.5, 0.0), (0.5, 0.0)
+    hub_l, hub_r = (-0.5, 0.0), (0.35, 0.0)
     nav.chain(hub_l, hub_r)
     arc = [
         (round(1.8 * math.cos(math.radians(a)), 4), round(1.8 * math.sin(math.radians(a)), 4))
@@ -356,13 +358,17 @@ def hallway_outline() -> list[Point]:
 
 
 def hallway_nav() -> NavBuilder:
-    """Spine y=0 from room to room through the corridor; hubs (∓5.8, 0) with rays over each room."""
+    """Spine y=0 from room to room through the corridor (to x = ∓7.5 at the back walls); hubs (∓5.8, 0)
+    with rays over the front of each room; the back corners hang off the spine's ends (x = ∓7.5, y = ±1),
+    so the way to a back corner runs down the middle of the room, clear of robots parked in front of it."""
     nav = NavBuilder()
     hub_l, hub_r = (-5.8, 0.0), (5.8, 0.0)
     nav.chain((-7.5, 0.0), hub_l, (-5.0, 0.0), (5.0, 0.0), hub_r, (7.5, 0.0))
-    room: list[Point] = [(-7.5, -1.0), (-7.5, 1.0), (-6.6, -1.0), (-6.6, 1.0), (-5.5, -1.0), (-5.5, 1.0)]
+    room: list[Point] = [(-6.6, -1.0), (-6.6, 1.0), (-5.5, -1.0), (-5.5, 1.0)]
     nav.star(hub_l, room)
     nav.star(hub_r, mirror_x(room))
+    for end in ((-7.5, 0.0), (7.5, 0.0)):
+        nav.star(end, [(end[0], -1.0), (end[0], 1.0)])
     return nav
 
 

@@ -14,7 +14,9 @@ degrees, times seconds.
   circumscribed radius plus its obstacle margin, mutually separated by the sum of both robots' radii
   and margins plus :data:`SEPARATION_SLACK` (so footprints never overlap, whatever the headings), and
   reachable: the segment from each point to its projection onto the nearest navigation-graph edge
-  crosses no wall (so the global planner's first and last legs stay in the same room).
+  crosses no wall (so the global planner's first and last legs stay in the same room); and parked
+  robots stay out of the way: no robot's goal disc comes within half an envelope of another robot's
+  global route (except that route's final stretch), see :func:`sample_trial`.
   Deterministic for a given seed.
 * :func:`check_fit` refuses a robot kind whose envelope (width + 2·margin) is not narrower than the
   scenario's narrowest gap, or that the scenario does not list in ``kinds``.
@@ -29,13 +31,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+import networkx as nx
 import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from agentd.core.config import ConfigError, RobotConfig, load_robot_config
 from agentd.resources import bundled_map_dir
-from agentd.world import ConflictZone, MapData, MapError, load_map
+from agentd.world import ConflictZone, MapData, MapError, NavGraph, NoPathError, load_map
 
 SCENARIO_SUFFIX = ".scenario.yaml"
 #: Extra centre distance (m) between two robots beyond the sum of their radii and margins.
@@ -49,7 +52,11 @@ MAX_RECT_CANDIDATES = 40_000
 #: Random placement attempts before falling back to the deterministic greedy packing.
 RANDOM_ATTEMPTS = 60
 HEADING_RULES = ("zone", "gap", "goal")
+#: A goal pick gives up on a start after this many prefilter hits that NavGraph.plan refuted.
+MAX_ROUTE_CHECKS = 64
 _CHUNK = 2048  # candidate points per vectorised batch (memory bound)
+_GOAL_CHUNK = 1024  # goal candidates whose routes are checked per batch
+_BUDGET = 1 << 18  # array elements per batch of point-to-route distances
 
 
 class ScenarioError(ValueError):
@@ -552,9 +559,11 @@ class _Body:
     kind: str
     radius: float  # m, circumscribed radius of the footprint about the base link
     margin: float  # m, planner obstacle margin
+    half_envelope: float  # m, half the envelope width: footprint width / 2 + margin
 
     @property
     def clearance(self) -> float:
+        """Radius (m) of the disc a robot of this kind occupies, margin included."""
         return self.radius + self.margin
 
     @property
@@ -562,19 +571,31 @@ class _Body:
         """Centre distance (m) two robots of this kind keep."""
         return 2 * (self.radius + self.margin) + SEPARATION_SLACK
 
+    @property
+    def route_gap(self) -> float:
+        """Distance (m) a parked robot's centre keeps from another robot's route (half the envelope of the
+        robot driving by + the parked robot's disc), and the length of a route's final stretch that rule
+        exempts (so neighbouring goals stay allowed)."""
+        return self.half_envelope + self.clearance
+
 
 def _body(cfg: RobotConfig) -> _Body:
-    return _Body(cfg.kind, cfg.footprint_obj().radius, cfg.planner.obstacle_margin)
+    return _Body(cfg.kind, cfg.footprint_obj().radius, cfg.planner.obstacle_margin, cfg.envelope_width() / 2)
 
 
 @dataclass(frozen=True)
 class _Cands:
     """Candidate points of one region: ``xy`` (K, 2) m, ``theta`` (K,) rad (NaN: use the heading rule),
-    ``ok`` (K,) free for the body in question."""
+    ``ok`` (K,) free for the body in question, where :meth:`NavGraph.plan` projects each point (``edge``
+    (K,) edge row, −1 if the graph has no usable edge; ``proj`` (K, 2) m), and ``order`` (K,) the
+    greedy packing's order of the points (see :func:`_greedy_order`)."""
 
     xy: np.ndarray
     theta: np.ndarray
     ok: np.ndarray
+    edge: np.ndarray
+    proj: np.ndarray
+    order: np.ndarray
 
 
 def _region_points(region: RegionSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -583,7 +604,7 @@ def _region_points(region: RegionSpec) -> tuple[np.ndarray, np.ndarray]:
         step = max(GRID_STEP, math.sqrt((xmax - xmin) * (ymax - ymin) / MAX_RECT_CANDIDATES))
         xs = np.linspace(xmin, xmax, max(1, round((xmax - xmin) / step) + 1))
         ys = np.linspace(ymin, ymax, max(1, round((ymax - ymin) / step) + 1))
-        gx, gy = np.meshgrid(xs, ys)  # row-major: y outer, x inner (the greedy packing's order)
+        gx, gy = np.meshgrid(xs, ys)  # row-major: y outer, x inner (ties in _greedy_order keep it)
         xy = np.round(np.column_stack([gx.ravel(), gy.ravel()]), 6)
         return xy, np.full(len(xy), np.nan)
     if region.arc is not None:
@@ -600,13 +621,208 @@ def _region_points(region: RegionSpec) -> tuple[np.ndarray, np.ndarray]:
     return xy, theta
 
 
+def _greedy_order(scenario: Scenario, xy: np.ndarray, start: bool) -> np.ndarray:
+    """The order in which the greedy packing tries a region's points: starts nearest the passage first
+    (their routes leave the room before passing anyone's goal), goals farthest from it first (robots
+    park from the back forwards, clear of the later robots' way). The passage is the nearest conflict
+    zone's centroid, else the gap line's midpoint; with neither the region's own order (row-major
+    for a rect: y outer, x inner). Ties keep the region's order."""
+    if scenario.zones:
+        cents = np.array([z.centroid for z in scenario.zones])
+    elif scenario.gap_line is not None:
+        cents = scenario.gap_line.mean(axis=0)[None]
+    else:
+        return np.arange(len(xy))
+    d = np.min(np.hypot(xy[:, None, 0] - cents[None, :, 0], xy[:, None, 1] - cents[None, :, 1]), axis=1)
+    d = np.round(d, 9)
+    return np.argsort(d if start else -d, kind="stable")
+
+
 def _candidates(scenario: Scenario, key: tuple[Any, ...], region: RegionSpec, body: _Body) -> _Cands:
     ck = ("cands", *key, round(body.clearance, 9))
     if ck not in scenario._cache:
         xy, theta = _region_points(region)
         xy.setflags(write=False)
-        scenario._cache[ck] = _Cands(xy, theta, free_mask(scenario, xy, body.clearance))
+        edge, proj = _graph_projection(scenario.map_data().graph, xy)
+        ok = free_mask(scenario, xy, body.clearance)
+        order = _greedy_order(scenario, xy, key[0] == "start")
+        scenario._cache[ck] = _Cands(xy, theta, ok, edge, proj, order)
     return scenario._cache[ck]
+
+
+# ============================================================================================= routes
+def _graph_projection(graph: NavGraph, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where :meth:`NavGraph.plan` projects each point ``(K, 2)`` (m): ``(edge row (K,), point (K, 2))``,
+    the nearest edge it may use (no stairs when there are any), lowest row on ties; edge −1 (and the
+    point itself) when no edge is usable. Same arithmetic as the planner's, so the same edge."""
+    pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+    edge = np.full(len(pts), -1, dtype=np.int64)
+    proj = pts.copy()
+    usable = np.flatnonzero(~graph.edge_has_stairs)
+    if not len(usable):
+        return edge, proj
+    a = graph.nodes[graph.edges[usable, 0]]
+    d = graph.nodes[graph.edges[usable, 1]] - a
+    len2 = np.einsum("ij,ij->i", d, d)
+    for s in range(0, len(pts), _CHUNK):
+        p = pts[s : s + _CHUNK, None, :]
+        rel = p - a[None]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t = np.where(len2 > 0, (rel[..., 0] * d[:, 0] + rel[..., 1] * d[:, 1]) / len2, 0.0)
+        t = np.clip(t, 0.0, 1.0)
+        q = a[None] + t[..., None] * d[None]
+        diff = q - p
+        i = np.argmin(np.einsum("kei,kei->ke", diff, diff), axis=1)
+        rows = np.arange(len(i))
+        edge[s : s + _CHUNK] = usable[i]
+        proj[s : s + _CHUNK] = q[rows, i]
+    return edge, proj
+
+
+def _route_distance(q: np.ndarray, polys: np.ndarray, cut: float) -> np.ndarray:
+    """``(C, Q)`` distance (m) from each point of ``q`` ``(Q, 2)`` to each polyline of ``polys``
+    ``(C, K, 2)`` without its final ``cut`` metres (measured along the polyline); ``inf`` where nothing
+    is left of it."""
+    q = np.asarray(q, dtype=float).reshape(-1, 2)
+    polys = np.asarray(polys, dtype=float)
+    out = np.full((len(polys), len(q)), np.inf)
+    if polys.shape[1] < 2 or not len(q):
+        return out
+    step = max(1, _BUDGET // (len(q) * (polys.shape[1] - 1)))
+    for s in range(0, len(polys), step):
+        a = polys[s : s + step, :-1, :]  # (C, S, 2) segment starts
+        d = polys[s : s + step, 1:, :] - a
+        seg = np.hypot(d[..., 0], d[..., 1])
+        rem = np.cumsum(seg[:, ::-1], axis=1)[:, ::-1]  # length from each segment's start to the end
+        with np.errstate(invalid="ignore", divide="ignore"):
+            tmax = np.where(seg > 0, np.clip((rem - cut) / seg, 0.0, 1.0), 1.0)  # kept part: t ≤ tmax
+        rel = q[None, None, :, :] - a[:, :, None, :]  # (C, S, Q, 2)
+        dot = rel[..., 0] * d[..., None, 0] + rel[..., 1] * d[..., None, 1]
+        t = np.clip(dot / np.maximum(seg * seg, 1e-18)[..., None], 0.0, tmax[..., None])
+        ex = rel[..., 0] - t * d[..., None, 0]
+        ey = rel[..., 1] - t * d[..., None, 1]
+        dist = np.where((rem >= cut)[..., None], np.hypot(ex, ey), np.inf)
+        out[s : s + step] = dist.min(axis=1)
+    return out
+
+
+@dataclass(frozen=True)
+class _Fan:
+    """Shortest routes from one start over the graph: :meth:`NavGraph.plan` from the start to a goal
+    projecting onto edge (u, v) at p is ``prefix[w] + [p, goal]`` with w the cheaper of u, v by
+    ``cost[w] + |w − p|`` (row N: the goal's edge is the start's own, the route runs along it)."""
+
+    xy: np.ndarray  # (2,) the start (m)
+    edge: int  # the start's edge row
+    prefix: np.ndarray  # (N + 1, M, 2): start, its projection, the nodes up to node w; front-padded
+    cost: np.ndarray  # (N,) route length (m) from the start to each node, inf if unreachable
+
+
+class _Router:
+    """Global routes for the placement rule: :meth:`NavGraph.plan` (the truth; every chosen goal is
+    checked with it) and a vectorised stand-in from one start to many goals (a prefilter: A*'s ties may
+    break differently, which costs a plan call, never a wrong layout)."""
+
+    def __init__(self, graph: NavGraph) -> None:
+        self.graph = graph
+        self.nodes = graph.nodes
+        self.edges = graph.edges
+        g = nx.Graph()
+        g.add_nodes_from(range(graph.num_nodes))
+        lengths = graph.edge_lengths
+        for i in np.flatnonzero(~graph.edge_has_stairs).tolist():
+            u, v = (int(x) for x in graph.edges[i])
+            g.add_edge(u, v, weight=float(lengths[i]))
+        self._g = g
+
+    def plan(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
+        """The global plan (K, 2), or ``None`` when there is no route."""
+        try:
+            return self.graph.plan(start, goal)
+        except NoPathError:
+            return None
+
+    def fan(self, start: np.ndarray) -> _Fan | None:
+        """Routes from ``start`` (m) to every node; ``None`` when the graph has no usable edge."""
+        e, p = _graph_projection(self.graph, start)
+        es = int(e[0])
+        if es < 0:
+            return None
+        ps = p[0]
+        g = nx.Graph(self._g)
+        u, v = (int(x) for x in self.edges[es])
+        g.remove_edge(u, v)
+        g.add_edge("s", u, weight=float(np.hypot(*(ps - self.nodes[u]))))
+        g.add_edge("s", v, weight=float(np.hypot(*(ps - self.nodes[v]))))
+        dist, paths = nx.single_source_dijkstra(g, "s", weight="weight")
+        n = len(self.nodes)
+        cost = np.full(n, np.inf)
+        rows: list[list[np.ndarray]] = []
+        for w in range(n):
+            if w in paths:
+                cost[w] = dist[w]
+                rows.append([start, ps, *(self.nodes[k] for k in paths[w][1:])])
+            else:
+                rows.append([start, ps])
+        rows.append([start, ps])
+        m = max(len(r) for r in rows)
+        prefix = np.array([[start] * (m - len(r)) + r for r in rows], dtype=float)
+        return _Fan(np.asarray(start, dtype=float), es, prefix, cost)
+
+    def routes(self, fan: _Fan, cands: _Cands, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Stand-in for ``plan(fan.xy, cands.xy[idx])``: ``(C, M + 2, 2)`` polylines and ``(C,)`` whether
+        a route exists."""
+        e = cands.edge[idx]
+        pg, gxy = cands.proj[idx], cands.xy[idx]
+        ends = self.edges[np.maximum(e, 0)]
+        cost = np.stack(
+            [fan.cost[ends[:, k]] + np.hypot(*(self.nodes[ends[:, k]] - pg).T) for k in (0, 1)], axis=1
+        )
+        row = np.where(cost[:, 0] <= cost[:, 1], ends[:, 0], ends[:, 1])
+        direct = e == fan.edge
+        row = np.where(direct, len(self.nodes), row)
+        reach = (e >= 0) & (direct | np.isfinite(cost.min(axis=1)))
+        polys = np.concatenate([fan.prefix[row], pg[:, None, :], gxy[:, None, :]], axis=1)
+        return polys, reach
+
+    def pick_goal(
+        self,
+        fan: _Fan | None,
+        start: np.ndarray,
+        cands: _Cands,
+        mask: np.ndarray,
+        parked: np.ndarray,
+        gap: float,
+        rng: np.random.Generator | None,
+    ) -> tuple[int, np.ndarray] | None:
+        """A goal among ``cands`` where ``mask`` holds whose route from ``start`` keeps ``gap`` (m) from
+        every ``parked`` goal ``(Q, 2)`` except on its final ``gap`` metres: the first such candidate
+        (``rng=None``) or a uniformly random one. Returns ``(candidate index, route)`` or ``None`` (also
+        after :data:`MAX_ROUTE_CHECKS` plan calls that the prefilter passed but plan refuted)."""
+        if rng is None:
+            free = cands.order[mask[cands.order]]
+        else:
+            free = np.flatnonzero(mask)
+            free = free[rng.permutation(len(free))]
+        checks = 0
+        for s in range(0, len(free), _GOAL_CHUNK):
+            idx = free[s : s + _GOAL_CHUNK]
+            if fan is None:
+                ok = np.ones(len(idx), dtype=bool)
+            else:
+                polys, ok = self.routes(fan, cands, idx)
+                if len(parked):
+                    ok &= _route_distance(parked, polys, gap).min(axis=1) >= gap
+            for k in idx[ok].tolist():
+                route = self.plan(start, cands.xy[k])
+                if route is not None and (
+                    not len(parked) or _route_distance(parked, route[None], gap).min() >= gap
+                ):
+                    return k, route
+                checks += 1
+                if checks >= MAX_ROUTE_CHECKS:
+                    return None
+        return None
 
 
 # =========================================================================================== sampling
@@ -626,69 +842,99 @@ class _Layout:
     starts: list[int] = field(default_factory=list)  # candidate index in the robot's start set
     goals: list[tuple[int, int, int]] = field(default_factory=list)  # (group, region, candidate index)
 
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    def head(self, n: int) -> _Layout:
+        return _Layout(self.starts[:n], self.goals[:n])
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """What :func:`_place` places: the groups' start and goal candidates for one body, on one graph."""
+
+    starts: list[_Cands]
+    goals: list[list[_Cands]]
+    other_group: list[bool]
+    body: _Body
+    goals_clear_of_starts: bool
+    router: _Router
+
 
 def _far(xy: np.ndarray, p: np.ndarray, sep: float) -> np.ndarray:
     d = xy - p
     return np.einsum("ij,ij->i", d, d) >= sep * sep - 1e-12
 
 
-def _place(
-    n: int,
-    start_sets: list[_Cands],
-    goal_sets: list[list[_Cands]],
-    other_group: list[bool],
-    sep: float,
-    goals_clear_of_starts: bool,
-    rng: np.random.Generator | None,
-) -> _Layout | int:
-    """Place ``n`` robots dealt round-robin to the groups; random (``rng``) or greedy (``rng=None``:
-    always the first free candidate, groups tried cyclically). Returns the layout, or the index of the
-    first robot that could not be placed. The greedy run's robot i depends only on robots < i, so its
-    failure index is the largest count it can place."""
-    ng = len(start_sets)
-    s_mask = [c.ok.copy() for c in start_sets]
-    g_mask = [[c.ok.copy() for c in regs] for regs in goal_sets]
+def _place(n: int, prob: _Problem, rng: np.random.Generator | None) -> _Layout:
+    """Place up to ``n`` robots dealt round-robin to the groups; random (``rng``) or greedy (``rng=None``:
+    always the first free candidate in :func:`_greedy_order`, groups tried cyclically). Returns the
+    robots placed: all ``n``, or fewer when robot ``len(layout)`` could not be placed. The greedy run's
+    robot i depends only on robots < i, so the length of a short greedy layout is the largest count it
+    can place.
+
+    A robot's goal must keep :attr:`_Body.route_gap` from the routes (:meth:`NavGraph.plan`, start to
+    goal, without their final ``route_gap`` metres) of the robots before it, and its own route that far
+    from their goals: goal candidates near a placed route are masked out, and each goal is picked among
+    those whose route passes clear of the goals already placed."""
+    ng = len(prob.starts)
+    sep, gap, gcs = prob.body.separation, prob.body.route_gap, prob.goals_clear_of_starts
+    s_mask = [c.ok.copy() for c in prob.starts]
+    g_mask = [[c.ok.copy() for c in regs] for regs in prob.goals]
+    parked: list[np.ndarray] = []
     lay = _Layout()
 
-    def pick(mask: np.ndarray) -> int:
+    def pick(c: _Cands, mask: np.ndarray) -> int:
+        if rng is None:
+            return int(c.order[np.argmax(mask[c.order])])
         free = np.flatnonzero(mask)
-        return int(free[0]) if rng is None else int(free[rng.integers(len(free))])
+        return int(free[rng.integers(len(free))])
 
     for i in range(n):
         g = i % ng
         if not s_mask[g].any():
-            return i
-        si = pick(s_mask[g])
-        if other_group[g]:
+            return lay
+        si = pick(prob.starts[g], s_mask[g])
+        sp = prob.starts[g].xy[si]
+        fan = prob.router.fan(sp)
+        if prob.other_group[g]:
             if rng is None:
                 order = [(g + k) % ng for k in range(1, ng)]
             else:
                 order = [h for h in rng.permutation(ng).tolist() if h != g]
         else:
             order = [g]
-        choice = None
+        goals_xy = np.array(parked).reshape(-1, 2)
+        choice, route = None, None
         for h in order:
-            regions = list(range(len(goal_sets[h])))
+            regions = list(range(len(prob.goals[h])))
             if rng is not None:
                 regions = rng.permutation(regions).tolist()
             for r in regions:
-                if g_mask[h][r].any():
-                    choice = (h, r, pick(g_mask[h][r]))
+                if not g_mask[h][r].any():
+                    continue
+                got = prob.router.pick_goal(fan, sp, prob.goals[h][r], g_mask[h][r], goals_xy, gap, rng)
+                if got is not None:
+                    choice, route = (h, r, got[0]), got[1]
                     break
             if choice is not None:
                 break
-        if choice is None:
-            return i
-        sp = start_sets[g].xy[si]
-        gp = goal_sets[choice[0]][choice[1]].xy[choice[2]]
+        if choice is None or route is None:
+            return lay
+        gp = prob.goals[choice[0]][choice[1]].xy[choice[2]]
         for k in range(ng):
-            s_mask[k] &= _far(start_sets[k].xy, sp, sep)
-            if goals_clear_of_starts:
-                s_mask[k] &= _far(start_sets[k].xy, gp, sep)
-            for r, c in enumerate(goal_sets[k]):
-                g_mask[k][r] &= _far(c.xy, gp, sep)
-                if goals_clear_of_starts:
-                    g_mask[k][r] &= _far(c.xy, sp, sep)
+            s_mask[k] &= _far(prob.starts[k].xy, sp, sep)
+            if gcs:
+                s_mask[k] &= _far(prob.starts[k].xy, gp, sep)
+            for r, c in enumerate(prob.goals[k]):
+                m = g_mask[k][r]
+                m &= _far(c.xy, gp, sep)
+                if gcs:
+                    m &= _far(c.xy, sp, sep)
+                idx = np.flatnonzero(m)
+                if len(idx):
+                    m[idx[_route_distance(c.xy[idx], route[None], gap)[0] < gap]] = False
+        parked.append(gp)
         lay.starts.append(si)
         lay.goals.append(choice)
     return lay
@@ -717,14 +963,37 @@ def _heading(scenario: Scenario, rule: str | float | None, start: np.ndarray, go
     return 0.0 if math.hypot(d[0], d[1]) < 1e-9 else math.atan2(d[1], d[0])
 
 
-def _sets(scenario: Scenario, body: _Body) -> tuple[list[_Cands], list[list[_Cands]], list[bool]]:
+def _problem(scenario: Scenario, body: _Body) -> _Problem:
     groups = scenario.spec.groups or []
     starts = [_candidates(scenario, ("start", i), g.start, body) for i, g in enumerate(groups)]
     goals = [
         [_candidates(scenario, ("goal", i, r), reg, body) for r, reg in enumerate(g.goal)]
         for i, g in enumerate(groups)
     ]
-    return starts, goals, [g.goal_choice == "other-group" for g in groups]
+    if "router" not in scenario._cache:
+        scenario._cache["router"] = _Router(scenario.map_data().graph)
+    return _Problem(
+        starts,
+        goals,
+        [g.goal_choice == "other-group" for g in groups],
+        body,
+        scenario.spec.goals_clear_of_starts,
+        scenario._cache["router"],
+    )
+
+
+def _greedy(scenario: Scenario, prob: _Problem, n: int) -> _Layout:
+    """The greedy layout of ``n`` robots (shorter when fewer fit), from a per-body cache: the greedy
+    layout of n robots is the first n of any longer one."""
+    key = ("greedy", prob.body)
+    cached: tuple[_Layout, bool] | None = scenario._cache.get(key)
+    if cached is not None:
+        lay, short = cached
+        if len(lay) >= n or short:
+            return lay.head(n)
+    lay = _place(n, prob, None)
+    scenario._cache[key] = (lay, len(lay) < n)
+    return lay
 
 
 def max_robots(scenario: Scenario, kind: str | RobotConfig | None = None, limit: int = 1000) -> int:
@@ -736,9 +1005,7 @@ def max_robots(scenario: Scenario, kind: str | RobotConfig | None = None, limit:
     if scenario.spec.robots is not None:
         return min(len(scenario.spec.robots), limit)
     body = _body(_robot_config(kind if kind is not None else scenario.default_kind))
-    starts, goals, other = _sets(scenario, body)
-    res = _place(limit, starts, goals, other, body.separation, scenario.spec.goals_clear_of_starts, None)
-    return limit if isinstance(res, _Layout) else res
+    return len(_greedy(scenario, _problem(scenario, body), limit))
 
 
 def _rng(seed_or_rng: int | np.random.Generator | np.random.SeedSequence | None) -> np.random.Generator:
@@ -766,8 +1033,13 @@ def sample_trial(
     its goal from the group's goal region(s) (``goal_choice: other-group``: from a random other group's
     goal regions). Starts and goals are on free candidates (see :func:`free_mask`), starts mutually
     separated, goals mutually separated (and clear of other robots' starts with
-    ``goals_clear_of_starts``). Random placement is retried; if it keeps failing the greedy packing is
-    used, so every count up to :func:`max_robots` succeeds.
+    ``goals_clear_of_starts``). Parked robots stay out of the others' way: no robot's goal disc (its
+    circumscribed radius + margin) comes closer than half the envelope width (width / 2 + margin) to
+    another robot's global route (:meth:`NavGraph.plan` from its start to its goal) except on that
+    route's final (disc radius + half envelope) metres. Random placement is retried; if it keeps
+    failing the greedy packing is used, so every count up to :func:`max_robots` succeeds.
+
+    An explicit ``robots`` list is used as given: the route rule is not checked for it.
 
     Raises:
         ScenarioError: the kind does not fit (:func:`check_fit`), more robots than fit (the message says
@@ -783,28 +1055,27 @@ def sample_trial(
     cfg = _robot_config(kind if kind is not None else scenario.default_kind)
     check_fit(scenario, cfg)
     body = _body(cfg)
-    starts, goals, other = _sets(scenario, body)
-    gcs = scenario.spec.goals_clear_of_starts
-    greedy = _place(n, starts, goals, other, body.separation, gcs, None)
-    if not isinstance(greedy, _Layout):
+    prob = _problem(scenario, body)
+    lay = _greedy(scenario, prob, n)
+    if len(lay) < n:
         raise ScenarioError(
-            f"{scenario.name}: cannot place {n} {cfg.kind} robots: at most {greedy} fit (starts and goals "
-            f"{body.separation:.3g} m apart and {body.clearance:.3g} m clear of the walls)"
+            f"{scenario.name}: cannot place {n} {cfg.kind} robots: at most {len(lay)} fit (starts and "
+            f"goals {body.separation:.3g} m apart and {body.clearance:.3g} m clear of the walls, and no "
+            f"parked robot within {body.route_gap:.3g} m of another robot's route)"
         )
-    lay: _Layout = greedy
     for _ in range(RANDOM_ATTEMPTS):
-        res = _place(n, starts, goals, other, body.separation, gcs, rng)
-        if isinstance(res, _Layout):
+        res = _place(n, prob, rng)
+        if len(res) == n:
             lay = res
             break
     groups = scenario.spec.groups or []
     out = []
     for i in range(n):
         g = i % len(groups)
-        sset = starts[g]
+        sset = prob.starts[g]
         sxy = sset.xy[lay.starts[i]]
         h, r, k = lay.goals[i]
-        gxy = goals[h][r].xy[k]
+        gxy = prob.goals[h][r].xy[k]
         theta = float(sset.theta[lay.starts[i]])
         if not math.isfinite(theta):
             theta = _heading(scenario, groups[g].heading, sxy, gxy)
