@@ -139,12 +139,14 @@ class PlannerConfig(_Strict):
     robot_margin: float = Field(
         0.1, ge=0, le=1, description="extra margin around other robots' footprints (m)"
     )
-    point_spacing: float = Field(0.05, gt=0.005, le=0.5, description="wall/robot sampling spacing (m)")
+    point_spacing: float = Field(0.1, gt=0.005, le=0.5, description="wall/robot sampling spacing (m)")
     weights: CriticWeights = CriticWeights()
 
 
 class PriorityConfig(_Strict):
-    speed_policy: str = Field("headway", description="how σ limits speed: headway or inverse-sigma")
+    speed_policy: str = Field(
+        "gated-headway", description="how σ limits speed: gated-headway, headway or inverse-sigma"
+    )
     headway_s: float = Field(0.3, ge=0, le=30, description="extra time headway between turns (s)")
     detect_dist: float = Field(3.0, gt=0, le=50, description="join a conflict this close to its zone (m)")
     heading_tol_deg: float = Field(75.0, gt=0, le=180, description="'heading toward the zone' tolerance")

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -70,13 +71,41 @@ class ZoneView:
     member: np.ndarray  # (m,) bool
 
 
+@lru_cache(maxsize=1024)
+def _edges(zone) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Polygon edges of a zone, computed once: starts a (P, 2), vectors e (P, 2), |e|² (P,)."""
+    a = np.asarray(zone.polygon, dtype=float)
+    e = np.roll(a, -1, axis=0) - a
+    return a, e, np.maximum(np.einsum("pk,pk->p", e, e), 1e-18)
+
+
+def _inside_and_nearest(zone, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Point-in-polygon (boundary inclusive), nearest boundary point and distance, for (m, 2) points."""
+    a, e, len2 = _edges(zone)
+    rel = xy[:, None, :] - a[None, :, :]  # (m, P, 2)
+    t = np.clip((rel[..., 0] * e[:, 0] + rel[..., 1] * e[:, 1]) / len2, 0.0, 1.0)
+    qx = a[:, 0] + t * e[:, 0]
+    qy = a[:, 1] + t * e[:, 1]
+    d = np.hypot(qx - xy[:, 0:1], qy - xy[:, 1:2])
+    k = np.argmin(d, axis=1)
+    rows = np.arange(len(xy))
+    # even-odd rule on a horizontal ray
+    ay = a[:, 1]
+    by = ay + e[:, 1]
+    py = xy[:, 1:2]
+    straddle = (ay > py) != (by > py)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_cross = a[:, 0] + (py - ay) * e[:, 0] / e[:, 1]
+    inside = (np.count_nonzero(straddle & (xy[:, 0:1] < x_cross), axis=1) % 2 == 1) | (d[rows, k] <= 1e-9)
+    return inside, np.column_stack((qx[rows, k], qy[rows, k])), d[rows, k]
+
+
 def zone_view(zone, fleet: Fleet, detect_dist: float, heading_tol: float) -> ZoneView:
     """Membership of every robot of ``fleet`` in the conflict set of ``zone`` (a ConflictZone)."""
     if len(fleet.ids) == 0:
         empty = np.zeros(0, dtype=bool)
         return ZoneView(empty, np.zeros(0), empty)
-    inside = zone.contains_many(fleet.xy)
-    near, dist = nearest_on_polygon(zone.polygon, fleet.xy)
+    inside, near, dist = _inside_and_nearest(zone, fleet.xy)
     dist = np.where(inside, 0.0, dist)
     to_zone = np.arctan2(near[:, 1] - fleet.xy[:, 1], near[:, 0] - fleet.xy[:, 0])
     off = np.abs(np.arctan2(np.sin(to_zone - fleet.heading), np.cos(to_zone - fleet.heading)))

@@ -14,6 +14,8 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from agentd.core.types import RobotState
 from agentd.priority.conflict import Fleet
 from agentd.priority.sigma import conflict_order
@@ -21,6 +23,9 @@ from agentd.priority.speed import get_speed_policy
 
 if TYPE_CHECKING:
     from agentd.agent import Memory, Observation
+
+
+TRACK_MARGIN = 6.0  # m of plan beyond detect_dist along which a robot follows zones' conflict sets
 
 
 @dataclass(frozen=True)
@@ -37,16 +42,50 @@ class PriorityMemory:
     committed: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
 
-def _zones_near(obs: Observation, reach: float) -> list[Any]:
-    x, y = obs.own.pose.x, obs.own.pose.y
-    out = []
-    for z in obs.world.zones:
-        xmin, ymin, xmax, ymax = z.bbox()
-        dx = max(xmin - x, 0.0, x - xmax)
-        dy = max(ymin - y, 0.0, y - ymax)
-        if math.hypot(dx, dy) <= reach:
-            out.append(z)
-    return out
+def _path_ahead(obs: Observation, memory: Memory, length: float, step: float = 0.5) -> np.ndarray:
+    """Points (k, 2) every ``step`` m along the robot's global plan, from where it is, for
+    ``length`` m (just its position when it has no plan)."""
+    here = np.array([[obs.own.pose.x, obs.own.pose.y]])
+    plan = memory.plan
+    if plan is None or len(plan) < 2:
+        return here
+    verts = np.vstack((here, plan[min(memory.progress + 1, len(plan) - 1) :]))
+    seg = np.diff(verts, axis=0)
+    seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    cum = np.concatenate(([0.0], np.cumsum(seg_len)))
+    s = np.arange(0.0, min(length, float(cum[-1])) + 1e-9, step)
+    k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
+    f = np.where(seg_len[k] > 0, (s - cum[k]) / np.maximum(seg_len[k], 1e-12), 0.0)
+    return verts[k] + f[:, None] * seg[k]
+
+
+def _zones_on_path(obs: Observation, memory: Memory, length: float, near: float) -> list[Any]:
+    """The zones within ``near`` m of the next ``length`` m of the robot's plan: the conflicts it
+    is heading into (DESIGN.md §1.2: zones on or near the plan)."""
+    if not obs.world.zones:
+        return []
+    pts = _path_ahead(obs, memory, length)
+    boxes = np.array([z.bbox() for z in obs.world.zones])
+    x = pts[:, 0][None, :]
+    y = pts[:, 1][None, :]
+    dx = np.maximum(np.maximum(boxes[:, 0:1] - x, 0.0), x - boxes[:, 2:3])
+    dy = np.maximum(np.maximum(boxes[:, 1:2] - y, 0.0), y - boxes[:, 3:4])
+    hit = (dx * dx + dy * dy <= near * near).any(axis=1)
+    return [z for z, ok in zip(obs.world.zones, hit, strict=True) if ok]
+
+
+def _zones_with_robots(zones: list[Any], fleet: Fleet, reach: float) -> list[Any]:
+    """The zones with at least one robot within ``reach`` of their bounding box (vectorized
+    pre-filter: a zone nobody is near has an empty conflict set)."""
+    if not zones:
+        return []
+    boxes = np.array([z.bbox() for z in zones])  # (Z, 4)
+    x = fleet.xy[:, 0][None, :]
+    y = fleet.xy[:, 1][None, :]
+    dx = np.maximum(np.maximum(boxes[:, 0:1] - x, 0.0), x - boxes[:, 2:3])
+    dy = np.maximum(np.maximum(boxes[:, 1:2] - y, 0.0), y - boxes[:, 3:4])
+    near = (dx * dx + dy * dy <= reach * reach).any(axis=1)
+    return [z for z, ok in zip(zones, near, strict=True) if ok]
 
 
 def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMemory]:
@@ -54,7 +93,15 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     prev = memory.priority if isinstance(memory.priority, PriorityMemory) else PriorityMemory()
     pcfg = obs.spec.config.priority
     own_pub = prev.last_own if prev.last_own is not None else obs.own
-    zones = _zones_near(obs, pcfg.detect_dist + 1.0)
+    # zones on the path ahead, tracked from well before joining them so that the committed order
+    # is known on arrival
+    # is known on arrival; and every zone this robot is near, since the others judge it by its pose
+    zones = _zones_on_path(obs, memory, pcfg.detect_dist + TRACK_MARGIN, 1.0)
+    zones += [
+        z
+        for z in _zones_with_robots(list(obs.world.zones), Fleet.of([own_pub]), pcfg.detect_dist)
+        if z not in zones
+    ]
     if not zones:
         return math.inf, PriorityMemory(last_own=obs.own)
     fleet = Fleet.of([own_pub, *obs.others])
@@ -64,7 +111,7 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     views: dict[str, tuple[str, ...]] = {}
     sigma: dict[str, int] = {}
     committed: dict[str, tuple[str, ...]] = {}
-    for z in zones:
+    for z in _zones_with_robots(zones, fleet, pcfg.detect_dist):
         conflict = conflict_order(z, fleet, pcfg.detect_dist, tol, prev.committed.get(z.name, ()))
         if conflict is None:
             continue

@@ -41,6 +41,7 @@ class Conflict:
     progress: np.ndarray  # (m,) for the whole fleet
     valuation: np.ndarray  # (m,) for the whole fleet
     committed: np.ndarray  # (m,) bool for the whole fleet
+    distance: np.ndarray | None = None  # (m,) distance to the zone (0 inside), m
 
 
 def valuations(progress: np.ndarray, max_speed: np.ndarray) -> np.ndarray:
@@ -78,4 +79,4 @@ def conflict_order(
     for group in (new_committed, waiting):
         ranked = allocate(zeta[group].tolist(), [fleet.ids[i] for i in group])
         order += [int(group[k]) for k in ranked]
-    return Conflict(zone.name, tuple(order), s, zeta, committed)
+    return Conflict(zone.name, tuple(order), s, zeta, committed, view.distance)

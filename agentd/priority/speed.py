@@ -16,6 +16,10 @@ name; the robot config's ``priority.speed_policy`` (or ``agentd run --speed-poli
   only as much as needed, and the spacing at the bottleneck is about one body length plus
   ``headway_s`` of travel: close to the physical flow limit, without the V_MAX/σ crawl of late turns.
   A robot past the conflict point is never capped.
+* ``gated-headway`` — ``headway`` plus a stop line: a robot whose turn has not come stays out of
+  the zone until its predecessor has passed the conflict point, braking (at ``GATE_DECEL``) to stop
+  ``GATE_MARGIN`` short of the zone's edge. The zone then holds one robot going through and one
+  entering behind it, and the queue waits outside, where it does not block the way in.
 """
 
 from __future__ import annotations
@@ -27,6 +31,9 @@ from agentd.priority.conflict import Fleet
 from agentd.priority.sigma import Conflict
 
 SpeedPolicy = Callable[[Conflict, Fleet, int, float], float]
+
+GATE_DECEL = 1.0  # m/s², gentle enough for every bundled robot kind
+GATE_MARGIN = 0.15  # m short of the zone edge
 
 SPEED_POLICIES: dict[str, SpeedPolicy] = {}
 
@@ -78,3 +85,17 @@ def headway(conflict: Conflict, fleet: Fleet, me: int, headway_s: float) -> floa
             return float(s[i]) / t
         t_prev, prev = t, i
     return math.inf
+
+
+@speed_policy("gated-headway")
+def gated_headway(conflict: Conflict, fleet: Fleet, me: int, headway_s: float) -> float:
+    """``headway``, and wait outside the zone until the predecessor has passed the conflict point."""
+    cap = headway(conflict, fleet, me, headway_s)
+    q = conflict.order.index(me)
+    if q == 0 or conflict.distance is None:
+        return cap
+    pred = conflict.order[q - 1]
+    d = float(conflict.distance[me])
+    if d <= 0.0 or conflict.progress[pred] <= 0.0:
+        return cap  # already inside (committed), or the way is clear
+    return min(cap, math.sqrt(2.0 * GATE_DECEL * max(d - GATE_MARGIN, 0.0)))

@@ -10,7 +10,7 @@ limits:
   max_accel: 2.0            # m/s²
   max_decel: 4.0            # m/s²
   max_omega: 4.0            # rad/s
-  max_alpha: 8.0            # rad/s²
+  max_alpha: 25.0           # rad/s² (jackal_control: angular max_acceleration 25)
 planner:
   obstacle_margin: 0.1
   carrot_dist: 1.0
