@@ -17,9 +17,10 @@ name; the robot config's ``priority.speed_policy`` (or ``agentd run --speed-poli
   ``headway_s`` of travel: close to the physical flow limit, without the V_MAX/σ crawl of late turns.
   A robot past the conflict point is never capped.
 * ``gated-headway`` — ``headway`` plus a stop line: a robot whose turn has not come stays out of
-  the zone until its predecessor has passed the conflict point, braking (at ``GATE_DECEL``) to stop
-  ``GATE_MARGIN`` short of the zone's edge. The zone then holds one robot going through and one
-  entering behind it, and the queue waits outside, where it does not block the way in.
+  the zone, braking (at ``GATE_DECEL``) to stop ``GATE_MARGIN`` short of its edge, until the robot
+  ahead of it in σ lets it in: a robot going the same way once it is a body length plus
+  ``GATE_GAP`` ahead, a crossing one once it has passed the conflict point, an oncoming one once it
+  has left the conflict set. The queue waits outside the zone, where it does not block the way in.
 """
 
 from __future__ import annotations
@@ -34,6 +35,9 @@ SpeedPolicy = Callable[[Conflict, Fleet, int, float], float]
 
 GATE_DECEL = 1.0  # m/s², gentle enough for every bundled robot kind
 GATE_MARGIN = 0.15  # m short of the zone edge
+GATE_MARGIN_ONCOMING = 1.0  # m: wait farther back for an oncoming robot, leaving it room to come out
+GATE_GAP = 1.0  # m between a follower and the robot ahead of it, beyond their half lengths
+FOLLOW_COS = math.cos(math.radians(45.0))
 
 SPEED_POLICIES: dict[str, SpeedPolicy] = {}
 
@@ -96,6 +100,29 @@ def gated_headway(conflict: Conflict, fleet: Fleet, me: int, headway_s: float) -
         return cap
     pred = conflict.order[q - 1]
     d = float(conflict.distance[me])
-    if d <= 0.0 or conflict.progress[pred] <= 0.0:
-        return cap  # already inside (committed), or the way is clear
-    return min(cap, math.sqrt(2.0 * GATE_DECEL * max(d - GATE_MARGIN, 0.0)))
+    if d <= 0.0:
+        return cap  # already inside: committed
+    if _gate_open(conflict, fleet, pred, me):
+        return cap
+    oncoming = math.cos(float(fleet.heading[pred]) - float(fleet.heading[me])) < -FOLLOW_COS
+    margin = GATE_MARGIN_ONCOMING if oncoming else GATE_MARGIN
+    return min(cap, math.sqrt(2.0 * GATE_DECEL * max(d - margin, 0.0)))
+
+
+def _gate_open(conflict: Conflict, fleet: Fleet, pred: int, me: int) -> bool:
+    """May ``me`` enter the zone behind ``pred``? It depends on how their headings meet:
+
+    * head-on (|Δθ| > 135°): not while ``pred`` is still in the conflict set (it would drive into us);
+    * crossing: once ``pred`` has passed the conflict point;
+    * following (|Δθ| < 45°): once ``pred`` is a body length plus ``GATE_GAP`` closer to the point.
+    """
+    s = conflict.progress
+    cos_dth = math.cos(float(fleet.heading[pred]) - float(fleet.heading[me]))
+    if cos_dth < -FOLLOW_COS:
+        return False
+    if s[pred] <= 0.0:
+        return True
+    if cos_dth > FOLLOW_COS:
+        gap = 0.5 * (float(fleet.length[pred]) + float(fleet.length[me])) + GATE_GAP
+        return float(s[me] - s[pred]) >= gap
+    return False
