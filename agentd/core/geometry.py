@@ -50,14 +50,3 @@ def rectangle_outline(length: float, width: float, offset: float, spacing: float
     segs = np.column_stack((corners[:-1], corners[1:]))
     pts = sample_segments(segs, spacing)
     return np.unique(np.round(pts, 9), axis=0)
-
-
-def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
-    """Distance (m) from each point (n, 2) to each segment (M, 4), shape (n, M)."""
-    p0 = segments[None, :, 0:2]
-    d = segments[None, :, 2:4] - p0
-    rel = points[:, None, :] - p0
-    dd = np.einsum("nmk,nmk->nm", d * np.ones_like(rel), d * np.ones_like(rel))
-    t = np.clip(np.einsum("nmk,nmk->nm", rel, d * np.ones_like(rel)) / np.maximum(dd, 1e-18), 0.0, 1.0)
-    closest = p0 + t[..., None] * d
-    return np.hypot(*(points[:, None, :] - closest).transpose(2, 0, 1))

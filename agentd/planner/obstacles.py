@@ -8,7 +8,6 @@ observed pose and, when they move, propagated at their observed velocity over a 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -52,30 +51,6 @@ def outline_points(fp: Footprint, spacing: float) -> np.ndarray:
     return _outline(fp.length, fp.width, fp.base_link_offset, spacing)
 
 
-def robot_points(
-    other: RobotState, spacing: float, horizon: float, steps: int = 2, min_speed: float = 0.05
-) -> np.ndarray:
-    """Map-frame obstacle points of another robot: its outline now and, if it moves faster than
-    ``min_speed`` (m/s) and is not stale, at ``steps`` times up to ``horizon`` seconds ahead along
-    its observed velocity (constant velocity and yaw rate). Outlines are sampled at most 0.1 m
-    apart: the planner's inflated front (≥ 0.2 m wide) cannot pass between two samples."""
-    body = outline_points(other.footprint, max(spacing, 0.1))
-    p = other.pose
-    poses = [(p.x, p.y, p.theta)]
-    if not other.stale and horizon > 0 and other.twist.speed > min_speed:
-        vel = other.world_velocity()
-        for k in range(1, steps + 1):
-            tau = horizon * k / steps
-            poses.append((p.x + vel[0] * tau, p.y + vel[1] * tau, p.theta + other.twist.omega * tau))
-    out = []
-    for x, y, th in poses:
-        c, s = math.cos(th), math.sin(th)
-        out.append(
-            np.column_stack((x + c * body[:, 0] - s * body[:, 1], y + s * body[:, 0] + c * body[:, 1]))
-        )
-    return np.concatenate(out) if len(out) > 1 else out[0]
-
-
 def robots_points(
     others: list[RobotState],
     spacing: float,
@@ -86,8 +61,9 @@ def robots_points(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Outline points of many robots (map frame): (where they are now, where they are predicted to
     be), vectorized per footprint shape, each footprint grown by ``inflate`` metres on every side
-    (a social margin: robots keep more room from robots than from walls). Prediction as in
-    :func:`robot_points`."""
+    (a social margin: robots keep more room from robots than from walls). A robot that moves
+    faster than ``min_speed`` (m/s) and is not stale is also placed at ``steps`` times up to
+    ``horizon`` seconds ahead along its observed velocity (constant velocity and yaw rate)."""
     now: dict[Footprint, list[tuple[float, float, float]]] = {}
     ahead: dict[Footprint, list[tuple[float, float, float]]] = {}
     for other in others:

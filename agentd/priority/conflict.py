@@ -14,7 +14,6 @@ nothing private: every robot evaluates it on the same observed states, so they a
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -44,21 +43,6 @@ class Fleet:
             np.array([s.max_speed for s in states], dtype=float),
             np.array([s.footprint.length for s in states], dtype=float),
         )
-
-
-def nearest_on_polygon(poly: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest boundary point (m, 2) of a polygon (P, 2) to each point (m, 2), and the distances (m,)."""
-    a = poly
-    b = np.roll(poly, -1, axis=0)
-    e = b - a  # (P, 2)
-    len2 = np.maximum(np.einsum("pk,pk->p", e, e), 1e-18)
-    rel = xy[:, None, :] - a[None, :, :]  # (m, P, 2)
-    t = np.clip(np.einsum("mpk,pk->mp", rel, e) / len2, 0.0, 1.0)
-    q = a[None] + t[..., None] * e[None]  # (m, P, 2)
-    d = np.hypot(q[..., 0] - xy[:, None, 0], q[..., 1] - xy[:, None, 1])
-    k = np.argmin(d, axis=1)
-    rows = np.arange(len(xy))
-    return q[rows, k], d[rows, k]
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,7 +105,3 @@ def progress_to_point(fleet: Fleet, point: np.ndarray) -> np.ndarray:
     ahead = dx * np.cos(fleet.heading) + dy * np.sin(fleet.heading) >= 0.0
     d = np.hypot(dx, dy)
     return np.where(ahead, d, -d)
-
-
-def default_heading_tol() -> float:
-    return math.radians(75.0)
