@@ -15,6 +15,7 @@ from typing import Annotated, Any
 import typer
 
 from agentd import __version__
+from agentd.sim.metrics import METRIC_NAMES as METRIC_ORDER
 
 app = typer.Typer(
     name="agentd",
@@ -63,21 +64,6 @@ def _main(
     ] = False,
 ) -> None:
     """agentd: decentralized bi-level navigation for social mini-games."""
-
-
-METRIC_ORDER = (
-    "success",
-    "collisions",
-    "deadlock",
-    "makespan_s",
-    "flow_rate",
-    "time_still_s",
-    "delta_v",
-    "velocity_changes",
-    "sigma_agreement",
-    "cycle_ms_p50",
-    "cycle_ms_p99",
-)
 
 
 def _fmt(v: Any) -> str:

@@ -9,19 +9,9 @@ import json
 import sys
 from pathlib import Path
 
-COLUMNS = (
-    "success",
-    "collisions",
-    "deadlock",
-    "makespan_s",
-    "flow_rate",
-    "time_still_s",
-    "delta_v",
-    "velocity_changes",
-    "sigma_agreement",
-    "cycle_ms_p50",
-    "cycle_ms_p99",
-)
+from agentd.sim.metrics import METRIC_NAMES
+
+COLUMNS = tuple(n for n in METRIC_NAMES if n != "overrun_share")
 
 
 def fmt(v: object) -> str:
