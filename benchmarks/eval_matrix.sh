@@ -2,7 +2,7 @@
 # The evaluation matrix behind the closing notes: every figure is `agentd run ... --json`, seeds fixed.
 # Usage: bash benchmarks/eval_matrix.sh [OUT_DIR] [STAGE...]   (stages: only-local snupi faulty
 # bidirectional lab policies mixed; default all). Each run writes OUT_DIR/<name>.json.
-# Takes about an hour on 2 cores.
+# Takes about an hour on 2 cores. AGENTD="python -m agentd.cli" runs another checkout (with PYTHONPATH).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 OUT=${1:-benchmarks/results/eval}
@@ -16,7 +16,7 @@ run() { # name, then agentd run arguments
   local name=$1
   shift
   if [ -s "$OUT/$name.json" ]; then return; fi
-  agentd run "$@" --trials "$TRIALS" --seed "$SEED" --json 2>/dev/null >"$OUT/$name.json.tmp"
+  ${AGENTD:-agentd} run "$@" --trials "$TRIALS" --seed "$SEED" --json 2>/dev/null >"$OUT/$name.json.tmp"
   mv "$OUT/$name.json.tmp" "$OUT/$name.json"
   echo "$name done"
 }
