@@ -278,6 +278,31 @@ def maps_zones(
         typer.echo(f"plot written to {plot}")
 
 
+@app.command("drivers")
+def drivers_list(
+    as_json: Annotated[bool, typer.Option("--json", help="Print the drivers as one JSON object.")] = False,
+) -> None:
+    """List the installed robot drivers (entry-point group 'agentd.drivers') with their one-line docs.
+
+    A robot config chooses one by name (driver: {name: loopback})."""
+    from agentd.drivers.registry import describe_drivers
+
+    try:
+        found = describe_drivers()
+    except Exception as exc:  # broken installation metadata
+        raise _fail(f"cannot read the installed drivers: {exc}") from None
+    if as_json:
+        typer.echo(json.dumps({"drivers": found}))
+        return
+    if not found:
+        typer.echo("No drivers installed (entry-point group 'agentd.drivers').")
+        return
+    typer.echo("Installed drivers:")
+    for d in found:
+        about = d["doc"] if d["error"] is None else f"UNAVAILABLE: {d['error']}"
+        typer.echo(f"  {d['name']:12s} {about}")
+
+
 def main() -> None:
     """Console-script entry point."""
     app()
