@@ -291,7 +291,11 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         if memory.backup_until > obs.t:
             memory = replace(memory, backup_until=-math.inf)
     if not math.isfinite(scored.total[best]):
-        return _stop_command(obs), replace(memory, status="blocked")
+        # no arc can be stopped on in time: brake as hard as allowed along the arc with the most
+        # room (braking straight would leave the curve the robot is on, e.g. into a door jamb)
+        c_room = float(ro.curvature[int(np.argmax(ro.free_path))])
+        v_b = _brake(v, spec, obs.dt)
+        return Command(v_b, 0.0, v_b * c_room), replace(memory, status="blocked", last_curvature=c_room)
 
     c = float(ro.curvature[best])
     v_max = min(lim.max_speed, cap, obs.world.graph.max_speed_near(pos))
