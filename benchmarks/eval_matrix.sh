@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 OUT=${1:-benchmarks/results/eval}
 shift || true
-STAGES=${*:-only-local snupi faulty bidirectional lab policies mixed}
+STAGES=${*:-only-local snupi faulty bidirectional lab mixed policies}
 mkdir -p "$OUT"
 TRIALS=${TRIALS:-25}
 SEED=${SEED:-1}
@@ -44,7 +44,7 @@ for stage in $STAGES; do
     ;;
   policies)
     for sc in doorway intersection; do
-      for n in 3 5 10; do
+      for n in 5 10; do
         run "inverse-sigma-$sc-$n" "$sc" --robots "$n" --speed-policy inverse-sigma
         run "headway-$sc-$n" "$sc" --robots "$n" --speed-policy headway
       done
