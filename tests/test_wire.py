@@ -14,7 +14,7 @@ import struct
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from agentd.comms import keys
@@ -188,6 +188,8 @@ def f32(v: float) -> float:
 
 @settings(max_examples=300, deadline=None)
 @given(states)
+@example(make_state(theta=3.9542827761038576e263))  # wrapped θ must re-encode to the same bytes
+@example(make_state(theta=-math.pi))
 def test_state_round_trip(msg):
     b = encode_state(msg)
     assert len(b) == state_size(msg.robot_id) == STATE_FIXED_SIZE + len(msg.robot_id)

@@ -152,7 +152,10 @@ _TWO_PI: Final = 2.0 * math.pi
 
 
 def wrap_angle(a: float) -> float:
-    """Normalize a finite angle (rad) to (−π, π] (−π itself maps to π)."""
+    """Normalize a finite angle (rad) to (−π, π] (−π itself maps to π). Idempotent: an angle
+    already in range is returned unchanged, so a decoded message re-encodes to the same bytes."""
+    if -math.pi < a <= math.pi:
+        return a
     r = math.atan2(math.sin(a), math.cos(a))
     return math.pi if r <= -math.pi else r
 
