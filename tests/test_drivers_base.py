@@ -14,6 +14,11 @@ import time
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from agentd.core.config import ConfigError, RobotConfig, load_robot_config
+from agentd.core.types import STOP, Command, KinematicModel, Pose, Twist
 from agentd.drivers import (
     Driver,
     DriverError,
@@ -28,11 +33,6 @@ from agentd.drivers import (
     load_driver,
 )
 from agentd.drivers.loopback import LoopbackDriver
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
-from agentd.core.config import ConfigError, RobotConfig, load_robot_config
-from agentd.core.types import STOP, Command, KinematicModel, Pose, Twist
 
 KINDS = ("f110", "jackal", "spot")
 CONFIGS = {k: load_robot_config(k) for k in KINDS}

@@ -6,13 +6,13 @@ import math
 import time
 
 import pytest
-from agentd.drivers import DriverError
-from agentd.drivers.loopback import MAX_DT, LoopbackDriver
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from agentd.core.config import ConfigError, load_robot_config
 from agentd.core.types import STOP, Command, KinematicModel, Pose, Twist
+from agentd.drivers import DriverError
+from agentd.drivers.loopback import MAX_DT, LoopbackDriver
 from agentd.sim.kinematics import KinematicState, step
 
 KINDS = ("f110", "jackal", "spot")
