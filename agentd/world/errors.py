@@ -6,7 +6,9 @@ wrong, in the form ``<file>: line <n>: <what>`` (or ``<file>: <what>`` without a
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
+from typing import Any
 
 
 class MapError(ValueError):
@@ -33,3 +35,17 @@ class NoPathError(MapError):
 
     Raised by :meth:`agentd.world.navgraph.NavGraph.plan`; ``path`` is the graph's source file.
     """
+
+
+def json_float(path: Path, value: Any, where: str, what: str = "value") -> float:
+    """A finite number from a JSON map file (numbers may be strings, as SocialGym writes them);
+    raises :class:`MapError` naming the file, ``where`` and what is wrong."""
+    if isinstance(value, bool) or not isinstance(value, int | float | str):
+        raise MapError(path, f"{where}: expected a number, got {value!r}")
+    try:
+        v = float(value)
+    except ValueError:
+        raise MapError(path, f"{where}: not a number: {value!r}") from None
+    if not math.isfinite(v):
+        raise MapError(path, f"{where}: non-finite {what} {value!r}")
+    return v

@@ -29,7 +29,7 @@ from typing import Any
 import networkx as nx
 import numpy as np
 
-from agentd.world.errors import MapError, NoPathError
+from agentd.world.errors import MapError, NoPathError, json_float
 
 #: graph_navigation's defaults for edge fields a file leaves out.
 DEFAULT_MAX_SPEED = 50.0  # m/s
@@ -368,15 +368,7 @@ def _json_int(path: Path, value: Any, where: str) -> int:
 
 
 def _json_float(path: Path, value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | str):
-        raise MapError(path, f"{where}: expected a number, got {value!r}")
-    try:
-        v = float(value)
-    except ValueError:
-        raise MapError(path, f"{where}: not a number: {value!r}") from None
-    if not math.isfinite(v):
-        raise MapError(path, f"{where}: non-finite value {value!r}")
-    return v
+    return json_float(path, value, where)
 
 
 def _json_bool(path: Path, value: Any, where: str) -> bool:

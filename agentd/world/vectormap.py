@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from agentd.world.errors import MapError
+from agentd.world.errors import MapError, json_float
 
 #: Segments shorter than this (metres) are dropped as degenerate.
 MIN_SEGMENT_LENGTH = 1e-9
@@ -67,15 +67,7 @@ def _parse_txt(path: Path, text: str) -> np.ndarray:
 
 
 def _json_number(path: Path, value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | str):
-        raise MapError(path, f"{where}: expected a number, got {value!r}")
-    try:
-        v = float(value)
-    except ValueError:
-        raise MapError(path, f"{where}: not a number: {value!r}") from None
-    if not math.isfinite(v):
-        raise MapError(path, f"{where}: non-finite coordinate {value!r}")
-    return v
+    return json_float(path, value, where, "coordinate")
 
 
 def _parse_json(path: Path, text: str) -> np.ndarray:
