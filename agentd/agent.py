@@ -34,6 +34,7 @@ from agentd.planner.carrot import carrot, closest_segment
 from agentd.planner.critics import score
 from agentd.planner.obstacles import WallCloud, robots_points
 from agentd.planner.speed import stopping_distance, time_optimal_speed
+from agentd.priority.conflict import EXIT_DIST, EXIT_HEADING, Fleet, zone_view
 from agentd.priority.policy import snupi_priority
 
 
@@ -115,6 +116,8 @@ class Memory:
     arrived: bool = False
     status: str = "idle"
     backup_until: float = -math.inf  # s, the end of a back-off manoeuvre
+    detour_until: float = -math.inf  # s, the end of a detour around an obstacle on the plan
+    detour_heading: float | None = None  # rad (map frame), turn in place to this to start the detour
     priority: Any = None  # owned by the planner's priority policy
     last_curvature: float = 0.0
 
@@ -193,9 +196,11 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     dist_goal = math.hypot(goal[0] - pos[0], goal[1] - pos[1])
     if memory.arrived or dist_goal <= pcfg.goal_tolerance:
         _, prio = PLANNERS[spec.planner](obs, replace(memory, arrived=True))
-        return _stop_command(obs), replace(
-            memory, arrived=True, plan_goal=goal, status="arrived", priority=prio
-        )
+        parked = replace(memory, arrived=True, plan_goal=goal, status="arrived", priority=prio)
+        away = _face_away_from_zones(obs) if spec.planner != "only-local" else None
+        if away is not None and abs(own.twist.vx) <= 0.05:
+            return _rotate_command(obs, away), replace(parked, status="arrived-face-away")
+        return _stop_command(obs), parked
 
     # 1. global plan
     plan, progress = memory.plan, memory.progress
@@ -237,7 +242,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     if spec.can_turn_in_place:
         fov = math.radians(pcfg.local_fov_deg)
         turning = memory.turning
-        if not turning and abs(bearing) > fov:
+        if not turning and abs(bearing) > fov and memory.detour_until <= obs.t:
             turning = True
         elif turning and abs(bearing) < math.radians(10.0):
             turning = False
@@ -269,12 +274,39 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     weights = pcfg.weights.model_dump()
     scored = score(ro, target, weights)
     best = int(np.argmin(scored.total))
-    pinned = not math.isfinite(scored.total[best]) or ro.length[best] < max(0.1, stop_d + 0.05)
+    min_len = max(0.1, stop_d + 0.05)
+    pinned = not math.isfinite(scored.total[best]) or ro.length[best] < min_len
+    stuck = pinned and v <= 0.05 and memory.backup_until <= obs.t
+    if stuck and memory.detour_until <= obs.t and not _waiting_turn(memory):
+        # stuck facing an obstacle with the carrot behind it (a robot parked on the plan, say):
+        # detour along arcs that lead clear of it for a while, turning in place first to a heading
+        # that has one if need be, instead of backing off into the same dead end again (a DWA
+        # livelock); a robot waiting for its turn behind its predecessor waits instead
+        memory = replace(memory, detour_until=obs.t + DETOUR_S, detour_heading=None)
+    if memory.detour_until > obs.t and memory.backup_until <= obs.t:
+        long_arcs = np.isfinite(scored.total) & (ro.length >= DETOUR_MIN_LEN)
+        if long_arcs.any() and memory.detour_heading is None:
+            best = int(np.argmin(np.where(long_arcs, scored.total, np.inf)))
+            pinned = False
+        elif spec.can_turn_in_place and v <= 0.1 and _rotation_free(pts, spec) and _rotation_free(pred, spec):
+            # (a detour turn takes a while: nobody may be predicted to come into its way either)
+            heading = memory.detour_heading
+            if heading is None:
+                turn = _escape_turn(pts, pred, spec, target)
+                heading = None if turn is None else th + turn
+            if heading is not None:
+                err = math.atan2(math.sin(heading - th), math.cos(heading - th))
+                if abs(err) > 0.1:
+                    return _rotate_command(obs, err), replace(
+                        memory, detour_heading=heading, status="detour-turn"
+                    )
+                memory = replace(memory, detour_heading=None)
     if memory.backup_until > obs.t or (pinned and v <= 0.05):
         # recovery: a robot that can turn in place turns toward the carrot if that is safe;
         # otherwise it backs off a little (straight back, slowly) if the way behind is free
         if (
             memory.backup_until <= obs.t
+            and memory.detour_until <= obs.t
             and spec.can_turn_in_place
             and abs(bearing) > 0.15
             and _rotation_free(pts, spec)
@@ -314,7 +346,70 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
 
 
 BACKUP_S = 0.8  # s a pinned robot backs off for
+DETOUR_S = 3.0  # s a stuck robot keeps to the arcs that lead clear of the obstacle
+DETOUR_MIN_LEN = 0.6  # m: the free length of an arc that counts as a way round
 BACKUP_SPEED = 0.25  # m/s
+
+
+def _waiting_turn(memory: Memory) -> bool:
+    """True when the robot is in a conflict and not first in σ: what blocks it is most likely the
+    robot whose turn comes before its own, and it should wait behind it, not drive round it."""
+    sigma = getattr(memory.priority, "sigma", None)
+    return bool(sigma) and max(sigma.values()) > 1
+
+
+def _face_away_from_zones(obs: Observation) -> float | None:
+    """Heading error (rad) to turn a parked robot by so that it faces away from the conflict zones
+    near it, or None when it already does (or is near none, or cannot turn in place).
+
+    Conflict membership is judged from pose and heading (agentd.priority.conflict), so a robot
+    parked at its goal facing a zone would stay in its conflict set for good, and the robots
+    behind it in σ would wait for it for ever; facing away, it leaves the set.
+    """
+    if not obs.spec.can_turn_in_place or not obs.world.zones:
+        return None
+    pcfg = obs.spec.config.priority
+    own = obs.own.pose
+    fleet = Fleet.of([obs.own])
+    tol = math.radians(pcfg.heading_tol_deg) + EXIT_HEADING
+    for zone in obs.world.zones:
+        view = zone_view(zone, fleet, pcfg.detect_dist + EXIT_DIST, tol)
+        if view.inside[0] or view.distance[0] > pcfg.detect_dist + EXIT_DIST or not view.member[0]:
+            continue
+        cx, cy = zone.centroid
+        away = math.atan2(own.y - cy, own.x - cx)
+        return math.atan2(math.sin(away - own.theta), math.cos(away - own.theta))
+    return None
+
+
+#: Turns in place (rad) a stuck robot considers for a detour, nearest first.
+ESCAPE_TURNS = tuple(math.radians(a) for a in (30.0, 55.0, 80.0))
+
+
+def _escape_turn(pts: np.ndarray, pred: np.ndarray, spec: RobotSpec, target: np.ndarray) -> float | None:
+    """The smallest turn in place (rad, left positive) after which some arc runs at least
+    ``DETOUR_MIN_LEN`` clear of the obstacles ``pts`` and ``pred`` (body frame), trying the carrot's
+    side first at each size; None when no considered heading has one."""
+    pcfg = spec.config.planner
+    side = 1.0 if target[1] >= 0.0 else -1.0
+    for a in ESCAPE_TURNS:
+        for turn in (side * a, -side * a):
+            c, s = math.cos(turn), math.sin(turn)
+            rot = np.array([[c, -s], [s, c]])  # body frame → frame turned by `turn`: p @ rot
+            ro = rollout(
+                spec.curvatures,
+                pts @ rot,
+                spec.body,
+                pcfg.obstacle_margin,
+                target @ rot,
+                pcfg.max_free_path,
+                pcfg.max_clearance,
+                0.0,
+                predicted=pred @ rot if pred.size else None,
+            )
+            if np.any(ro.length >= DETOUR_MIN_LEN):
+                return turn
+    return None
 
 
 def _rear_free(pts: np.ndarray, spec: RobotSpec, margin: float) -> float:

@@ -21,7 +21,7 @@ from agentd.agent import Memory, Observation, RobotSpec, WorldModel, decide
 from agentd.core.config import load_robot_config
 from agentd.core.types import Command, Pose, RobotState, Twist
 from agentd.planner.obstacles import WallCloud
-from agentd.sim.collision import footprint_polygons, robot_wall_contacts
+from agentd.sim.collision import footprint_polygons, robot_robot_contacts, robot_wall_contacts
 from agentd.sim.kinematics import KinematicState, step
 from agentd.sim.simulator import SimRobot, simulate
 from agentd.world import ConflictZone, NavGraph
@@ -311,3 +311,16 @@ def test_straight_open_run_arrives(planner: str, kind: str) -> None:
     assert math.hypot(*(rec.poses[-1, 0, :2] - np.array(goal))) < rec.success_radius
     walls_hit = [robot_wall_contacts(p, rec.footprints, BOX) for p in rec.poses]
     assert not any(walls_hit)
+
+
+@pytest.mark.parametrize("kind", ["jackal", "spot"])
+@pytest.mark.parametrize("parked_theta", [math.pi, 0.0, 0.4])
+def test_drives_round_a_robot_parked_on_the_plan(kind: str, parked_theta: float) -> None:
+    """A robot parked at its goal right on the other's plan (the carrot sits behind it): the
+    planner detours round it instead of backing off and driving into the same dead end again."""
+    mover = SimRobot(spec_of("snupi", kind, "r0"), Pose(1.5, 2.0, 0.0), (8.5, 2.0))
+    parked = SimRobot(spec_of("snupi", kind, "r1"), Pose(4.5, 2.05, parked_theta), (4.5, 2.05))
+    rec = simulate(OPEN, [mover, parked], time_limit=30.0)
+    assert rec.ended_by == "all_arrived"
+    assert not any(robot_wall_contacts(p, rec.footprints, BOX) for p in rec.poses)
+    assert not any(robot_robot_contacts(p, rec.footprints) for p in rec.poses)

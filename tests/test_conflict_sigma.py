@@ -266,3 +266,14 @@ def test_valuation_ranks_by_arrival_time_for_slow_robots() -> None:
     assert order_ids([far, near]) == ("b", "a")
     z = valuations(np.array([3.0, 3.9]), np.array([0.05, 0.05]))
     assert z[0] > z[1]
+
+
+def test_a_head_on_zone_turns_round_once_per_batch() -> None:
+    """While a robot crosses the zone eastward, a westbound robot waiting closer to it than an
+    eastbound one still comes after it: the flow is not turned round for one robot at a time."""
+    crossing = rs("c", 5.0, 5.0, EAST, v=1.0)  # inside, committed
+    west = rs("a", 6.8, 5.0, WEST)  # 0.8 m from the zone, heading into it against the flow
+    east = rs("b", 2.5, 5.0, EAST)  # 1.5 m from the zone, with the flow
+    assert order_ids([crossing, west, east]) == ("c", "b", "a")
+    # with no robot in the zone, the closest goes first whatever its direction
+    assert order_ids([west, east]) == ("a", "b")

@@ -112,11 +112,27 @@ def conflict_order(
     # the robots that commit in the same cycle go by how soon they reach the conflict point; the
     # waiting ones by how soon they reach the zone (robots held at the same stop line then bid
     # exactly alike, and the auction's tie-break, not observation noise, orders them)
-    for group, key in ((new_committed, s / v), (waiting, view.distance / v)):
-        ranked, groups = rank(group, key, fleet, prev_tied)
+    ranked, groups = rank(new_committed, s / v, fleet, prev_tied)
+    order += ranked
+    tied += groups
+    # the waiting robots: a head-on zone is not turned round while robots of the flow through it
+    # are still waiting (one switch of direction per batch, not per robot: each switch costs the
+    # time for the zone to empty); everyone else, crossing flows included, goes by valuation
+    later = _oncoming_to_flow(waiting, order, fleet)
+    for group in (waiting[~later], waiting[later]):
+        ranked, groups = rank(group, view.distance / v, fleet, prev_tied)
         order += ranked
         tied += groups
     return Conflict(zone.name, tuple(order), s, zeta, committed, view.distance, frozenset(tied))
+
+
+def _oncoming_to_flow(waiting: np.ndarray, order: list[int], fleet: Fleet) -> np.ndarray:
+    """(k,) bool: which ``waiting`` robots head against the flow through the zone, the direction of
+    the last committed robot in ``order`` (none without one). Public: headings are observed."""
+    if not order or waiting.size == 0:
+        return np.zeros(waiting.size, dtype=bool)
+    flow = float(fleet.heading[order[-1]])
+    return np.cos(fleet.heading[waiting] - flow) < -FOLLOW_COS
 
 
 def _queue_precedence(group: np.ndarray, fleet: Fleet) -> np.ndarray:
