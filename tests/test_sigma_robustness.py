@@ -189,3 +189,28 @@ def test_faulty_sensing_agreement_in_a_short_doorway_episode() -> None:
     m, _ = run_trial(RunSpec("doorway", 3, 1, 1, sensing="faulty"), 0)
     assert m["success"] == 1.0
     assert m["sigma_agreement"] is not None and m["sigma_agreement"] >= 0.97
+
+
+def test_own_state_is_judged_as_old_as_the_others_see_it() -> None:
+    """Under a network latency of several cycles, a robot ranks its own published state of about
+    that age (what the others have of it), not its fresher last one; one cycle late it is the last."""
+    from agentd.agent import Observation, RobotSpec
+    from agentd.core.config import load_robot_config
+    from agentd.core.types import Pose, RobotState, Twist
+    from agentd.priority.policy import _own_as_seen
+
+    spec = RobotSpec("a", load_robot_config("jackal"))
+    dt = 0.025
+    published = tuple(
+        RobotState("a", Pose(0.1 * k, 0.0, 0.0), Twist(1.0, 0.0, 0.0), spec.footprint, 2.0, stamp=k * dt)
+        for k in range(10)
+    )
+    t = 10 * dt
+
+    def obs_with_age(age: float) -> Observation:
+        other = RobotState("b", Pose(5.0, 0.0, 0.0), Twist(), spec.footprint, 2.0, stamp=t - age)
+        return Observation(t, published[-1], (other,), (9.0, 0.0), spec, None, dt)  # type: ignore[arg-type]
+
+    assert _own_as_seen(published, obs_with_age(dt)) is published[-1]
+    assert _own_as_seen(published, obs_with_age(4 * dt)) is published[-4]
+    assert _own_as_seen(published, obs_with_age(100.0)) is published[-1]  # too old: not a latency

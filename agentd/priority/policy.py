@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from agentd.core.types import RobotState
-from agentd.priority.conflict import EXIT_DIST, Fleet, Track, smooth
+from agentd.priority.conflict import EXIT_DIST, MAX_PREDICT_S, Fleet, Track, smooth
 from agentd.priority.sigma import conflict_order
 from agentd.priority.speed import get_speed_policy
 
@@ -36,9 +36,12 @@ class PriorityMemory:
     ``committed``: zone → the committed robots in turn order (they keep their turns);
     ``members``: zone → last cycle's conflict set (membership hysteresis), for every zone tracked;
     ``tied``: zone → last cycle's tie groups (robots whose bids count as equal, with hysteresis);
-    ``tracks``: robot id → its filtered pose (see ``agentd.priority.conflict.smooth``)."""
+    ``tracks``: robot id → its filtered pose (see ``agentd.priority.conflict.smooth``);
+    ``published``: the robot's own states as it published them over the last ``MAX_PREDICT_S``
+    (see :func:`_own_as_seen`)."""
 
     last_own: RobotState | None = None
+    published: tuple[RobotState, ...] = ()  # own states as published (stamped), oldest first
     sigma_views: dict[str, tuple[str, ...]] = field(default_factory=dict)
     sigma: dict[str, int] = field(default_factory=dict)
     cap: float = math.inf
@@ -94,13 +97,35 @@ def _zones_with_robots(zones: list[Any], fleet: Fleet, reach: float) -> list[Any
     return [z for z, ok in zip(zones, near, strict=True) if ok]
 
 
+def _own_as_seen(published: tuple[RobotState, ...], obs: Observation) -> RobotState:
+    """This robot's state as the others see it now: the published state as old as the states it
+    receives from them (the median age of the others' fresh states: the network latency plus up to a
+    cycle), at least the last one published.
+
+    Every member judges everyone's state as received, brought to a common reference time; judging
+    its own fresher than the others can see it, a robot would leave or commit to a zone, or pass a
+    robot in valuation, a latency before they notice. Under the default sensing (one cycle late)
+    this is the state published last cycle."""
+    ages = [obs.t - o.stamp for o in obs.others if not o.stale and 0.0 <= obs.t - o.stamp <= MAX_PREDICT_S]
+    if not ages:
+        return published[-1]
+    want = obs.t - float(np.median(ages))
+    best = published[-1]
+    for p in published:  # oldest first: the last one not newer than wanted (+ half a cycle)
+        if p.stamp <= want + 0.5 * obs.dt:
+            best = p
+    return best
+
+
 def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMemory]:
     """Speed cap from this robot's σ in every conflict it is part of (see module docs)."""
     prev = memory.priority if isinstance(memory.priority, PriorityMemory) else PriorityMemory()
     pcfg = obs.spec.config.priority
-    own_pub = prev.last_own if prev.last_own is not None else obs.own
-    # this robot as the others see it: its state published last cycle, stamped then
-    own_pub = replace(own_pub, stamp=obs.t - obs.dt)
+    own_last = prev.last_own if prev.last_own is not None else obs.own
+    # this robot's state as it published it last cycle, stamped then
+    own_last = replace(own_last, stamp=obs.t - obs.dt)
+    published = (*(p for p in prev.published if p.stamp > own_last.stamp - MAX_PREDICT_S), own_last)
+    own_pub = _own_as_seen(published, obs)
     tracks, states = smooth(prev.tracks, [own_pub, *obs.others])
     # zones on the path ahead, tracked from well before joining them so that the committed order
     # is known on arrival; and every zone this robot is near, since the others judge it by its pose
@@ -108,7 +133,7 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     near_me = _zones_with_robots(list(obs.world.zones), Fleet.of([own_pub]), pcfg.detect_dist + EXIT_DIST)
     zones += [z for z in near_me if z not in zones]
     if not zones:
-        return math.inf, PriorityMemory(last_own=obs.own, tracks=tracks)
+        return math.inf, PriorityMemory(last_own=obs.own, tracks=tracks, published=published)
     # everyone's state at one reference time, one control period ago: the age of this robot's
     # published state, so that under the nominal one-cycle network latency nothing is extrapolated
     t_ref = obs.t - obs.dt
@@ -145,6 +170,7 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
             cap = min(cap, policy(conflict, fleet, 0, pcfg.headway_s))
     return cap, PriorityMemory(
         last_own=obs.own,
+        published=published,
         sigma_views=views,
         sigma=sigma,
         cap=cap,
