@@ -156,3 +156,43 @@ def test_rollout_cap_at_target() -> None:
     assert r.length[0] == pytest.approx(2.0)  # straight arc stops at the carrot
     # the left arc (R = 2) stops where it is nearest the carrot: angle atan2(2, 2) = π/4
     assert r.length[1] == pytest.approx(2 * math.pi / 4)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 400), scale=st.sampled_from([0.5, 2.0, 6.0]))
+def test_sparse_rollout_kernels_equal_dense_ones(seed: int, n: int, scale: float) -> None:
+    """The candidate-pair kernels the rollout uses give exactly (bit for bit) what the dense
+    kernels give: free path per arc, and clearance once clamped to max_clearance."""
+    from agentd.planner.arcs import (
+        _curved_clearance,
+        _curved_free_path,
+        _Grid,
+        _polar,
+        _sparse_curved_clearance,
+        _sparse_curved_free_path,
+    )
+
+    rng = np.random.default_rng(seed)
+    c = np.linspace(-2.5, 2.5, 41).astype(np.float32)
+    c = c[np.abs(c) >= 1e-5]
+    pts = (rng.normal(size=(n, 2)) * scale).astype(np.float32)
+    px, py = pts[:, 0], pts[:, 1]
+    consider = rng.random(n) < 0.9
+    consider[0] = True
+    body = RECT.inflate(0.1)
+    grid = _Grid.of(c, px, py)
+    pol = _polar(c, px, py)
+    assert np.array_equal(grid.theta, pol.theta)
+    dense = _curved_free_path(_columns(pol, consider), np.ones(int(consider.sum()), bool), body)
+    assert np.array_equal(_sparse_curved_free_path(grid, consider, body), dense)
+    length = rng.uniform(0.0, 4.0, c.size)
+    for max_clear in (0.3, 1.0):
+        dense_c = np.clip(_curved_clearance(pol, length, RECT), 0.0, max_clear)
+        sparse_c = np.clip(_sparse_curved_clearance(grid, length, RECT, max_clear), 0.0, max_clear)
+        assert np.array_equal(sparse_c, dense_c)
+
+
+def _columns(pol, cols):  # the columns `cols` of a _Polar
+    from agentd.planner.arcs import _Polar
+
+    return _Polar(pol.big_r, pol.rho[:, cols], pol.theta[:, cols])

@@ -146,6 +146,105 @@ def _straight_clearance(px: np.ndarray, py: np.ndarray, length: np.ndarray, body
     return np.where(inside, np.abs(py)[None, :], np.inf).min(axis=1) - body.half_width
 
 
+#: Relative and absolute (m) widening of the squared-distance candidate test below: far more than
+#: float32 rounding (~1e-7), so every (arc, point) pair that the exact test accepts is a candidate.
+_SLACK = 1e-4
+
+
+@dataclass(frozen=True, slots=True)
+class _Grid:
+    """Every (curved arc, obstacle point) pair, in the mirrored (left-turn) frame, float32: what is
+    cheap to have for all pairs. ρ (a scalar hypot, the expensive part of :func:`_polar`) is only
+    computed for the candidate pairs that can matter (:meth:`candidates`).
+
+    ``big_r`` (Kc, 1) turning radius (m); ``px`` (n,) the points' x (m); ``dy`` (Kc, n) their
+    coordinate along the start radial from the centre (m); ``d2`` ≈ ρ² (m², float32 rounding);
+    ``theta`` (Kc, n) the angle from the start radial (rad), exactly as in :func:`_polar`."""
+
+    big_r: np.ndarray
+    px: np.ndarray
+    dy: np.ndarray
+    d2: np.ndarray
+    theta: np.ndarray
+
+    @classmethod
+    def of(cls, curvature: np.ndarray, px: np.ndarray, py: np.ndarray) -> _Grid:
+        big_r = 1.0 / np.abs(curvature)[:, None]
+        dy = big_r - np.sign(curvature)[:, None] * py[None, :]
+        d2 = dy * dy
+        d2 += px * px
+        return cls(big_r, px, dy, d2, np.arctan2(px, dy))
+
+    def candidates(
+        self, lo: np.ndarray, hi: np.ndarray, also: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The pairs whose ρ may lie in [lo, hi] (Kc, 1) m (a superset, from ``d2``), and where
+        ``also`` (Kc, n) bool when given: (row index, ρ, θ, dy) per candidate pair, rows ascending."""
+        lo2 = np.square(np.maximum(lo * (1.0 - _SLACK) - _SLACK, 0.0))
+        hi2 = np.square(hi * (1.0 + _SLACK) + _SLACK)
+        ok = (self.d2 >= lo2) & (self.d2 <= hi2)
+        if also is not None:
+            ok &= also
+        idx = np.flatnonzero(ok)
+        rows, cols = np.divmod(idx, self.px.size)
+        x = self.px[cols]
+        y = self.dy.ravel()[idx]
+        return rows, np.hypot(x, y), self.theta.ravel()[idx], y
+
+
+def _row_min(rows: np.ndarray, values: np.ndarray, n_rows: int) -> np.ndarray:
+    """Per-row minimum (n_rows,) of ``values`` grouped by ``rows``; inf for a row with none."""
+    out = np.full(n_rows, np.inf, dtype=values.dtype)
+    np.minimum.at(out, rows, values)
+    return out
+
+
+def _sparse_curved_free_path(grid: _Grid, consider: np.ndarray, body: Body) -> np.ndarray:
+    """:func:`_curved_free_path` of the points ``consider`` (n,) bool, evaluated only for the pairs
+    whose ρ may lie in the swept annulus, element for element with the same float32 operations:
+    the result is identical. Free path (m) per curved arc, inf where nothing is hit."""
+    f, w, rr = body.front, body.half_width, body.rear
+    big_r = grid.big_r
+    r_in = big_r - w
+    r_out = big_r + w
+    r2 = np.hypot(f, r_in)
+    r3 = np.hypot(f, r_out)
+    r_rear_out = np.hypot(rr, r_out)
+    lo = np.maximum(0.0, r_in)
+    rows, rho, theta, _ = grid.candidates(lo, np.maximum(r3, r_rear_out), consider[None, :])
+    big_r, r_in, r_out = big_r.ravel()[rows], r_in.ravel()[rows], r_out.ravel()[rows]
+    safe_rho = np.maximum(rho, 1e-12)
+    ratio = np.abs(r_in) / safe_rho
+    alpha_side = np.arccos(np.minimum(ratio, 1.0))
+    alpha_side = np.where(r_in > 0, alpha_side, np.pi - alpha_side)
+    alpha_front = np.arcsin(np.minimum(f / safe_rho, 1.0))
+    alpha = np.where(rho < r2.ravel()[rows], alpha_side, alpha_front)
+    lead = theta - alpha
+    lead_ok = (rho >= lo.ravel()[rows]) & (rho <= r3.ravel()[rows]) & (lead >= 0.0)
+    dist = np.where(lead_ok, big_r * lead, np.inf)
+    ring = (rho > r_out) & (rho <= r_rear_out.ravel()[rows])
+    if ring.any():
+        gap = np.arccos(np.minimum(r_out / safe_rho, 1.0))
+        swing = theta + gap
+        swing_ok = ring & (theta < gap) & (swing >= 0.0)
+        dist = np.minimum(dist, np.where(swing_ok, big_r * swing, np.inf))
+    return _row_min(rows, dist, grid.big_r.shape[0])
+
+
+def _sparse_curved_clearance(grid: _Grid, length: np.ndarray, body: Body, max_clearance: float) -> np.ndarray:
+    """:func:`_curved_clearance`, evaluated only where it can matter once clamped to
+    ``max_clearance``: the pairs inside the swept angular range whose ρ may lie within
+    ``half_width + max_clearance`` of the arc's circle. Identical to the dense version after the
+    clamp to [0, max_clearance] (a farther pair's clearance would be clamped to it anyway)."""
+    big_r = grid.big_r
+    w = body.half_width
+    theta_end = (length[:, None] + body.front) / big_r
+    inside = (grid.theta >= 0.0) & (grid.theta <= theta_end)
+    reach = w + max_clearance
+    rows, rho, _, _ = grid.candidates(big_r - reach, big_r + reach, inside)
+    return _row_min(rows, np.abs(rho - big_r.ravel()[rows]), big_r.shape[0]) - w
+
+
 def free_path_lengths(curvature: np.ndarray, pts: np.ndarray, body: Body, max_len: float) -> np.ndarray:
     """Free path length (m) of each arc (K,) against obstacle points (n, 2), capped at ``max_len``.
 
@@ -244,14 +343,11 @@ def rollout(
     clear = np.full(curvature.size, float(max_clearance))
     px, py = pts[:, 0], pts[:, 1]  # all points, for clearance (from the physical body)
     kx, ky = kept[:, 0], kept[:, 1]  # points outside the inflated body, for free path
-    k_ahead = np.ones(kx.shape, dtype=bool)
-    pol = _polar(curvature[curved], px, py) if curved.any() and pts.size else None
+    grid = _Grid.of(curvature[curved], px, py) if curved.any() and pts.size else None
     if pts.size and straight.any():
-        fpl[straight] = min(max_free_path, _straight_free_path(kx[k_ahead], ky[k_ahead], infl))
-    if pol is not None and kept.size:
-        # the kept points are the rows of `pts` outside the inflated body: reuse their polar coordinates
-        sub = _Polar(pol.big_r, pol.rho[:, keep_mask], pol.theta[:, keep_mask])
-        fpl[curved] = np.minimum(max_free_path, _curved_free_path(sub, k_ahead, infl))
+        fpl[straight] = min(max_free_path, _straight_free_path(kx, ky, infl))
+    if grid is not None and kept.size:
+        fpl[curved] = np.minimum(max_free_path, _sparse_curved_free_path(grid, keep_mask, infl))
     band = ~keep_mask
     if pts.size and band.any():
         # points inside the margin band (but outside the body) are judged against the physical
@@ -259,8 +355,8 @@ def rollout(
         bx, by = px[band], py[band]
         if straight.any():
             fpl[straight] = np.minimum(fpl[straight], _straight_free_path(bx, by, body))
-        if pol is not None:
-            bsub = _Polar(pol.big_r, pol.rho[:, band], pol.theta[:, band])
+        if grid is not None:
+            bsub = _polar(curvature[curved], bx, by)
             fpl[curved] = np.minimum(
                 fpl[curved], _curved_free_path(bsub, np.ones(int(band.sum()), bool), body)
             )
@@ -286,8 +382,8 @@ def rollout(
     if pts.size:
         if straight.any():
             clear[straight] = _straight_clearance(px, py, length[straight], body)
-        if pol is not None:
-            clear[curved] = _curved_clearance(pol, length[curved], body)
+        if grid is not None:
+            clear[curved] = _sparse_curved_clearance(grid, length[curved], body, max_clearance)
         clear = np.clip(clear, 0.0, max_clearance)
     length = length.astype(np.float64)
     end, heading = arc_points(curvature_in, length)
