@@ -47,6 +47,17 @@ class WorldModel:
     cloud: WallCloud
     graph: Any  # agentd.world.NavGraph
     zones: tuple[Any, ...] = ()
+    #: (Z, 4) every zone's bounding box (xmin, ymin, xmax, ymax), m; derived, read-only
+    zone_boxes: np.ndarray = field(init=False, repr=False, compare=False)
+    #: (Z,) the index of the first zone equal to each zone (its own index unless duplicated)
+    zone_first: tuple[int, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        boxes = np.array([z.bbox() for z in self.zones], dtype=float).reshape(-1, 4)
+        boxes.setflags(write=False)
+        object.__setattr__(self, "zone_boxes", boxes)
+        first = tuple(next(j for j, o in enumerate(self.zones) if o == z) for z in self.zones)
+        object.__setattr__(self, "zone_first", first)
 
     @classmethod
     def from_map(cls, mapdata: Any, zones: tuple[Any, ...] = (), spacing: float = 0.05) -> WorldModel:

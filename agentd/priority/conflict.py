@@ -27,7 +27,7 @@ different-age copies of the same robot then rank nearly identical states.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -91,23 +91,33 @@ class Fleet:
         ``max_age`` and not marked stale is extrapolated from its ``stamp`` along its observed twist
         (midpoint heading) with the forward acceleration ``accel`` (m/s², per state; default 0);
         others are taken as they are."""
-        out = []
+        xy: list[tuple[float, float]] = []
+        heading: list[float] = []
+        speed: list[float] = []
         for k, st in enumerate(states):
             age = t_ref - st.stamp
+            p, tw = st.pose, st.twist
             if st.stale or not (0.0 < age <= max_age):
-                out.append(st)
+                xy.append((p.x, p.y))
+                heading.append(p.theta)
+                speed.append(max(tw.vx, 0.0))
                 continue
-            tw = st.twist
             a = accel[k] if accel is not None else 0.0
             v_end = tw.vx + a * age
             if tw.vx * v_end < 0.0:  # braking to a stop: it stays stopped
                 v_end = 0.0
-            x, y, th = _advance(
-                st.pose.x, st.pose.y, st.pose.theta, 0.5 * (tw.vx + v_end), tw.vy, tw.omega, age
-            )
-            twist = replace(tw, vx=v_end)
-            out.append(replace(st, pose=type(st.pose)(x, y, th), twist=twist, stamp=t_ref))
-        return cls.of(out)
+            x, y, th = _advance(p.x, p.y, p.theta, 0.5 * (tw.vx + v_end), tw.vy, tw.omega, age)
+            xy.append((x, y))
+            heading.append(th)
+            speed.append(max(v_end, 0.0))
+        return cls(
+            tuple(s.robot_id for s in states),
+            np.array(xy, dtype=float).reshape(-1, 2),
+            np.array(heading, dtype=float),
+            np.array(speed, dtype=float),
+            np.array([s.max_speed for s in states], dtype=float),
+            np.array([s.footprint.length for s in states], dtype=float),
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -174,37 +184,41 @@ def smooth(
             est = (st.stamp, p.x, p.y, p.theta, tw.vx, tw.vy, tw.omega, 1, 0.0)
         new[st.robot_id] = est
         same = est[1] == p.x and est[2] == p.y and est[3] == p.theta
-        out.append(st if same else replace(st, pose=type(p)(est[1], est[2], est[3])))
+        if not same:
+            pose = type(p)(est[1], est[2], est[3])
+            st = RobotState(st.robot_id, pose, tw, st.footprint, st.max_speed, st.stamp, st.stale)
+        out.append(st)
     return new, out
 
 
 @lru_cache(maxsize=1024)
-def _edges(zone) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Polygon edges of a zone, computed once: starts a (P, 2), vectors e (P, 2), |e|² (P,)."""
+def _edges(zone) -> tuple[np.ndarray, ...]:
+    """Polygon edges of a zone, computed once: start x, y (P,), edge vector x, y (P,), |e|² (P,)
+    and the end y (P,)."""
     a = np.asarray(zone.polygon, dtype=float)
     e = np.roll(a, -1, axis=0) - a
-    return a, e, np.maximum(np.einsum("pk,pk->p", e, e), 1e-18)
+    len2 = np.maximum(np.einsum("pk,pk->p", e, e), 1e-18)
+    ax, ay, ex, ey = (np.ascontiguousarray(v) for v in (a[:, 0], a[:, 1], e[:, 0], e[:, 1]))
+    return ax, ay, ex, ey, len2, ay + ey
 
 
 def _inside_and_nearest(zone, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Point-in-polygon (boundary inclusive), nearest boundary point and distance, for (m, 2) points."""
-    a, e, len2 = _edges(zone)
-    rel = xy[:, None, :] - a[None, :, :]  # (m, P, 2)
-    t = np.clip((rel[..., 0] * e[:, 0] + rel[..., 1] * e[:, 1]) / len2, 0.0, 1.0)
-    qx = a[:, 0] + t * e[:, 0]
-    qy = a[:, 1] + t * e[:, 1]
-    d = np.hypot(qx - xy[:, 0:1], qy - xy[:, 1:2])
+    ax, ay, ex, ey, len2, by = _edges(zone)
+    px, py = xy[:, 0:1], xy[:, 1:2]
+    t = np.minimum(np.maximum(((px - ax) * ex + (py - ay) * ey) / len2, 0.0), 1.0)
+    qx = ax + t * ex
+    qy = ay + t * ey
+    d = np.hypot(qx - px, qy - py)
     k = np.argmin(d, axis=1)
     rows = np.arange(len(xy))
     # even-odd rule on a horizontal ray
-    ay = a[:, 1]
-    by = ay + e[:, 1]
-    py = xy[:, 1:2]
     straddle = (ay > py) != (by > py)
     with np.errstate(divide="ignore", invalid="ignore"):
-        x_cross = a[:, 0] + (py - ay) * e[:, 0] / e[:, 1]
-    inside = (np.count_nonzero(straddle & (xy[:, 0:1] < x_cross), axis=1) % 2 == 1) | (d[rows, k] <= 1e-9)
-    return inside, np.column_stack((qx[rows, k], qy[rows, k])), d[rows, k]
+        x_cross = ax + (py - ay) * ex / ey
+    dk = d[rows, k]
+    inside = (np.count_nonzero(straddle & (px < x_cross), axis=1) % 2 == 1) | (dk <= 1e-9)
+    return inside, np.column_stack((qx[rows, k], qy[rows, k])), dk
 
 
 def zone_view(

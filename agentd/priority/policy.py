@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -65,33 +65,28 @@ def _path_ahead(obs: Observation, memory: Memory, length: float, step: float = 0
     return verts[k] + f[:, None] * seg[k]
 
 
-def _zones_on_path(obs: Observation, memory: Memory, length: float, near: float) -> list[Any]:
-    """The zones within ``near`` m of the next ``length`` m of the robot's plan: the conflicts it
-    is heading into (DESIGN.md §1.2: zones on or near the plan)."""
+def _zones_on_path(obs: Observation, memory: Memory, length: float, near: float) -> list[int]:
+    """Indices into ``obs.world.zones`` of the zones within ``near`` m of the next ``length`` m of
+    the robot's plan: the conflicts it is heading into (DESIGN.md §1.2: zones on or near the plan)."""
     if not obs.world.zones:
         return []
-    pts = _path_ahead(obs, memory, length)
-    boxes = np.array([z.bbox() for z in obs.world.zones])
-    x = pts[:, 0][None, :]
-    y = pts[:, 1][None, :]
-    dx = np.maximum(np.maximum(boxes[:, 0:1] - x, 0.0), x - boxes[:, 2:3])
-    dy = np.maximum(np.maximum(boxes[:, 1:2] - y, 0.0), y - boxes[:, 3:4])
-    hit = (dx * dx + dy * dy <= near * near).any(axis=1)
-    return [z for z, ok in zip(obs.world.zones, hit, strict=True) if ok]
+    return np.flatnonzero(_boxes_near(obs.world.zone_boxes, _path_ahead(obs, memory, length), near)).tolist()
 
 
-def _zones_with_robots(zones: list[Any], fleet: Fleet, reach: float) -> list[Any]:
-    """The zones with at least one robot within ``reach`` of their bounding box (vectorized
-    pre-filter: a zone nobody is near has an empty conflict set)."""
-    if not zones:
-        return []
-    boxes = np.array([z.bbox() for z in zones])  # (Z, 4)
-    x = fleet.xy[:, 0][None, :]
-    y = fleet.xy[:, 1][None, :]
+def _boxes_near(boxes: np.ndarray, xy: np.ndarray, reach: float) -> np.ndarray:
+    """(Z,) bool: the boxes (Z, 4) (xmin, ymin, xmax, ymax) with at least one of the points
+    ``xy`` (k, 2) within ``reach`` m (map frame)."""
+    x = xy[:, 0][None, :]
+    y = xy[:, 1][None, :]
     dx = np.maximum(np.maximum(boxes[:, 0:1] - x, 0.0), x - boxes[:, 2:3])
     dy = np.maximum(np.maximum(boxes[:, 1:2] - y, 0.0), y - boxes[:, 3:4])
-    near = (dx * dx + dy * dy <= reach * reach).any(axis=1)
-    return [z for z, ok in zip(zones, near, strict=True) if ok]
+    return (dx * dx + dy * dy <= reach * reach).any(axis=1)
+
+
+def _zones_with_robots(boxes: np.ndarray, fleet: Fleet, reach: float) -> np.ndarray:
+    """(Z,) bool: the zones (by their boxes (Z, 4)) with at least one robot within ``reach`` of
+    their bounding box (vectorized pre-filter: a zone nobody is near has an empty conflict set)."""
+    return _boxes_near(boxes, fleet.xy, reach)
 
 
 def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMemory]:
@@ -104,9 +99,12 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     tracks, states = smooth(prev.tracks, [own_pub, *obs.others])
     # zones on the path ahead, tracked from well before joining them so that the committed order
     # is known on arrival; and every zone this robot is near, since the others judge it by its pose
+    world = obs.world
     zones = _zones_on_path(obs, memory, pcfg.detect_dist + TRACK_MARGIN, 1.0)
-    near_me = _zones_with_robots(list(obs.world.zones), Fleet.of([own_pub]), pcfg.detect_dist + EXIT_DIST)
-    zones += [z for z in near_me if z not in zones]
+    own_xy = np.array([(own_pub.pose.x, own_pub.pose.y)], dtype=float)
+    near_me = np.flatnonzero(_boxes_near(world.zone_boxes, own_xy, pcfg.detect_dist + EXIT_DIST))
+    tracked = {world.zone_first[i] for i in zones}
+    zones += [int(i) for i in near_me if world.zone_first[i] not in tracked]
     if not zones:
         return math.inf, PriorityMemory(last_own=obs.own, tracks=tracks)
     # everyone's state at one reference time, one control period ago: the age of this robot's
@@ -121,7 +119,8 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     committed: dict[str, tuple[str, ...]] = {}
     members: dict[str, frozenset[str]] = {}
     tied: dict[str, frozenset[frozenset[str]]] = {}
-    for z in _zones_with_robots(zones, fleet, pcfg.detect_dist + EXIT_DIST):
+    crowded = _zones_with_robots(world.zone_boxes[zones], fleet, pcfg.detect_dist + EXIT_DIST)
+    for z in (world.zones[i] for i, ok in zip(zones, crowded, strict=True) if ok):
         conflict = conflict_order(
             z,
             fleet,

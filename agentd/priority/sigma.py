@@ -48,7 +48,7 @@ class Conflict:
 
 def valuations(progress: np.ndarray, max_speed: np.ndarray) -> np.ndarray:
     """ζ = exp(−s/V): the public valuation (1 at the conflict point, larger once past it)."""
-    return np.exp(-np.clip(progress / np.maximum(max_speed, 1e-3), -300.0, 300.0))
+    return np.exp(-np.minimum(np.maximum(progress / np.maximum(max_speed, 1e-3), -300.0), 300.0))
 
 
 #: Deceleration (m/s²) every robot assumes for every robot when judging "unable to stop before the
@@ -179,7 +179,7 @@ def rank(
     comp = _tie_groups(group, key, ids, prev_tied)
     best = np.full(len(group), np.inf)
     np.minimum.at(best, comp, key[group])
-    bids = np.exp(-np.clip(best[comp], -300.0, 300.0))
+    bids = np.exp(-np.minimum(np.maximum(best[comp], -300.0), 300.0))
     order = allocate(bids.tolist(), [ids[i] for i in group])  # positions into group
     groups = [frozenset(ids[group[j]] for j in np.flatnonzero(comp == c)) for c in np.unique(comp)]
     groups = [g for g in groups if len(g) > 1]

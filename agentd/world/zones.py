@@ -69,6 +69,13 @@ class ConflictZone:
             )
         poly.setflags(write=False)
         object.__setattr__(self, "polygon", poly)
+        # derived once (the zone is immutable): what the priority layer asks for every cycle
+        centroid = self._area_centroid(poly)
+        centroid.setflags(write=False)
+        object.__setattr__(self, "_centroid", centroid)
+        lo, hi = poly.min(axis=0), poly.max(axis=0)
+        object.__setattr__(self, "_bbox", (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])))
+        object.__setattr__(self, "_hash", hash((self.name, self.kind, poly.tobytes())))
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, ConflictZone):
@@ -81,7 +88,7 @@ class ConflictZone:
         )
 
     def __hash__(self) -> int:
-        return hash((self.name, self.kind, self.polygon.tobytes()))
+        return self._hash
 
     @property
     def area(self) -> float:
@@ -90,8 +97,11 @@ class ConflictZone:
 
     @property
     def centroid(self) -> np.ndarray:
-        """Area centroid ``(2,)`` (m, map frame); the vertex mean for a degenerate polygon."""
-        poly = self.polygon
+        """Area centroid ``(2,)`` (m, map frame, read-only); the vertex mean for a degenerate polygon."""
+        return self._centroid
+
+    @staticmethod
+    def _area_centroid(poly: np.ndarray) -> np.ndarray:
         a = _polygon_area(poly)
         if abs(a) < 1e-12:
             return poly.mean(axis=0)
@@ -102,8 +112,7 @@ class ConflictZone:
 
     def bbox(self) -> tuple[float, float, float, float]:
         """``(xmin, ymin, xmax, ymax)`` of the polygon (m)."""
-        lo, hi = self.polygon.min(axis=0), self.polygon.max(axis=0)
-        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+        return self._bbox
 
     def contains_many(self, xy: Any) -> np.ndarray:
         """Vectorized point-in-polygon for ``(K, 2)`` points (m): ``(K,)`` bool, boundary inclusive."""
