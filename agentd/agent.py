@@ -77,6 +77,8 @@ class RobotSpec:
     limits: Limits = field(init=False)
     body: Body = field(init=False)
     curvatures: np.ndarray = field(init=False, repr=False)
+    #: the critics' (name, weight) pairs of ``config.planner.weights``, in config order
+    weights: tuple[tuple[str, float], ...] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         fp = self.config.footprint_obj()
@@ -87,6 +89,7 @@ class RobotSpec:
         curv = sample_curvatures(lim.max_curvature, self.config.planner.num_arcs)
         curv.setflags(write=False)
         object.__setattr__(self, "curvatures", curv)
+        object.__setattr__(self, "weights", tuple(self.config.planner.weights.model_dump().items()))
 
     @property
     def model(self) -> KinematicModel:
@@ -262,7 +265,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
             # a robot too close to turn in place would wait for ever (the others may be waiting for
             # it): plan an arc this cycle instead (its recovery backs off when pinned), and try
             # turning again next cycle
-        else:
+        elif memory.turning:
             memory = replace(memory, turning=False)
 
     stop_d = stopping_distance(v, lim.max_decel)
@@ -277,8 +280,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         stop_d,
         predicted=pred,
     )
-    weights = pcfg.weights.model_dump()
-    scored = score(ro, target, weights)
+    scored = score(ro, target, dict(spec.weights))
     best = int(np.argmin(scored.total))
     pinned = not math.isfinite(scored.total[best]) or ro.length[best] < max(0.1, stop_d + 0.05)
     if memory.backup_until > obs.t or (pinned and v <= 0.05):
