@@ -48,6 +48,17 @@ class WorldModel:
     cloud: WallCloud
     graph: Any  # agentd.world.NavGraph
     zones: tuple[Any, ...] = ()
+    #: (Z, 4) every zone's bounding box (xmin, ymin, xmax, ymax), m; derived, read-only
+    zone_boxes: np.ndarray = field(init=False, repr=False, compare=False)
+    #: (Z,) the index of the first zone equal to each zone (its own index unless duplicated)
+    zone_first: tuple[int, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        boxes = np.array([z.bbox() for z in self.zones], dtype=float).reshape(-1, 4)
+        boxes.setflags(write=False)
+        object.__setattr__(self, "zone_boxes", boxes)
+        first = tuple(next(j for j, o in enumerate(self.zones) if o == z) for z in self.zones)
+        object.__setattr__(self, "zone_first", first)
 
     @classmethod
     def from_map(cls, mapdata: Any, zones: tuple[Any, ...] = (), spacing: float = 0.05) -> WorldModel:
@@ -67,6 +78,8 @@ class RobotSpec:
     limits: Limits = field(init=False)
     body: Body = field(init=False)
     curvatures: np.ndarray = field(init=False, repr=False)
+    #: the critics' (name, weight) pairs of ``config.planner.weights``, in config order
+    weights: tuple[tuple[str, float], ...] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         fp = self.config.footprint_obj()
@@ -77,6 +90,7 @@ class RobotSpec:
         curv = sample_curvatures(lim.max_curvature, self.config.planner.num_arcs)
         curv.setflags(write=False)
         object.__setattr__(self, "curvatures", curv)
+        object.__setattr__(self, "weights", tuple(self.config.planner.weights.model_dump().items()))
 
     @property
     def model(self) -> KinematicModel:
@@ -256,7 +270,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
             # a robot too close to turn in place would wait for ever (the others may be waiting for
             # it): plan an arc this cycle instead (its recovery backs off when pinned), and try
             # turning again next cycle
-        else:
+        elif memory.turning:
             memory = replace(memory, turning=False)
 
     stop_d = stopping_distance(v, lim.max_decel)
@@ -271,8 +285,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         stop_d,
         predicted=pred,
     )
-    weights = pcfg.weights.model_dump()
-    scored = score(ro, target, weights)
+    scored = score(ro, target, dict(spec.weights))
     best = int(np.argmin(scored.total))
     min_len = max(0.1, stop_d + 0.05)
     pinned = not math.isfinite(scored.total[best]) or ro.length[best] < min_len
