@@ -124,11 +124,17 @@ class CriticWeights(_Strict):
     free_path: float = Field(0.1, ge=0, le=100, description="minus free path length (m)")
     clearance: float = Field(0.5, ge=0, le=100, description="minus clearance from the footprint (m)")
     obstructed: float = Field(0.5, ge=0, le=100, description="arc length cut off by obstacles (m)")
+    path_align: float = Field(
+        0.0, ge=0, le=100, description="arc end heading off the path's direction at the carrot (rad)"
+    )
 
 
 class PlannerConfig(_Strict):
     num_arcs: int = Field(41, ge=3, le=201, description="constant-curvature arcs sampled per cycle")
     carrot_dist: float = Field(2.0, gt=0, le=20, description="pure-pursuit look-ahead (m)")
+    carrot_line_of_sight: bool = Field(
+        True, description="pull the carrot back until the corridor to it is free of walls"
+    )
     obstacle_margin: float = Field(0.1, ge=0, le=1, description="safety margin around the footprint (m)")
     max_free_path: float = Field(4.0, gt=0, le=20, description="cap on an arc's length (m)")
     max_clearance: float = Field(1.0, gt=0, le=10, description="cap on clearance (m)")
@@ -138,6 +144,9 @@ class PlannerConfig(_Strict):
     prediction_horizon: float = Field(0.6, ge=0, le=5, description="others propagated this far ahead (s)")
     robot_margin: float = Field(
         0.1, ge=0, le=1, description="extra margin around other robots' footprints (m)"
+    )
+    turn_lag: float = Field(
+        0.3, gt=0, le=5, description="distance (m) within which the yaw rate must reach an arc's"
     )
     point_spacing: float = Field(0.1, gt=0.005, le=0.5, description="wall/robot sampling spacing (m)")
     weights: CriticWeights = CriticWeights()

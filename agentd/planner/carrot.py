@@ -8,6 +8,7 @@ near itself never pulls the carrot backwards.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -58,3 +59,54 @@ def carrot(
     disc = max(qb * qb - 4 * qa * qc, 0.0)
     t = (-qb + math.sqrt(disc)) / (2 * qa) if qa > 1e-18 else 1.0
     return a + min(max(t, 0.0), 1.0) * d, seg
+
+
+def _segment_clear(a: np.ndarray, b: np.ndarray, pts: np.ndarray, half_width: float) -> bool:
+    """True if no point lies within ``half_width`` of the segment a–b."""
+    if pts.size == 0:
+        return True
+    d = b - a
+    dd = float(d @ d)
+    if dd < 1e-18:
+        return bool(np.min(np.hypot(*(pts - a).T)) >= half_width)
+    t = np.clip((pts - a) @ d / dd, 0.0, 1.0)
+    q = a + t[:, None] * d
+    return bool(np.min(np.hypot(*(pts - q).T)) >= half_width)
+
+
+def visible_carrot(
+    path: np.ndarray,
+    p: np.ndarray,
+    target: np.ndarray,
+    from_segment: int,
+    walls: np.ndarray,
+    half_width: float,
+    step: float = 0.1,
+) -> np.ndarray:
+    """The carrot pulled back along the path until the corridor of ``half_width`` from ``p`` to it is
+    free of wall points (map frame): pure pursuit must not cut a corner into a door jamb.
+
+    A carrot beyond a corner is seen past the corner's wall; aiming at it swings the robot into the
+    wall (a wide robot rounds a jamb and ends up crosswise in the doorway). Candidates are path
+    points every ``step`` m from the robot's projection on the path until the path first leaves the
+    circle through ``target`` (where :func:`carrot` put it); the farthest one with a free corridor is
+    chosen. If none is free (the robot is already beside a wall), ``target`` is returned unchanged."""
+    if walls.size == 0 or _segment_clear(p, target, walls, half_width):
+        return target
+    seg, proj, _ = closest_segment(path, p, from_segment)
+    verts = np.vstack((proj[None, :], path[seg + 1 :]))
+    reach = float(np.hypot(*(target - p))) + 1e-9
+    cands: list[np.ndarray] = []
+    for a, b in itertools.pairwise(verts):
+        n = max(math.ceil(float(np.hypot(*(b - a))) / step), 1)
+        for q in a + np.linspace(0.0, 1.0, n + 1)[1:, None] * (b - a):
+            if float(np.hypot(*(q - p))) > reach:
+                break
+            cands.append(q)
+        else:
+            continue
+        break
+    for q in reversed(cands):
+        if _segment_clear(p, q, walls, half_width):
+            return q
+    return target

@@ -16,6 +16,8 @@ import numpy as np
 from agentd.planner.arcs import Rollouts
 
 CriticFn = Callable[[Rollouts, np.ndarray], np.ndarray]
+#: A critic that also reads the path direction at the carrot (rad, body frame; None: unknown).
+PathCriticFn = Callable[[Rollouts, np.ndarray, "float | None"], np.ndarray]
 
 CRITICS: dict[str, CriticFn] = {}
 
@@ -55,6 +57,20 @@ def clearance(r: Rollouts, target: np.ndarray) -> np.ndarray:
     return -r.clearance
 
 
+@critic("path_align")
+def path_align(r: Rollouts, target: np.ndarray, path_heading: float | None = None) -> np.ndarray:
+    """How far (rad) the heading at the arc's end is from the path's direction at the carrot: a
+    robot that must pass a tight opening lines up with the path before it, rather than reaching the
+    opening at the angle of a straight shot at the carrot. Zero when the path direction is unknown."""
+    if path_heading is None:
+        return np.zeros(r.curvature.size)
+    d = r.end_heading - path_heading
+    return np.abs(np.arctan2(np.sin(d), np.cos(d)))
+
+
+PATH_CRITICS = {"path_align"}
+
+
 @dataclass(frozen=True, slots=True)
 class Scored:
     """The total cost per arc and each critic's weighted share, for inspection and tests."""
@@ -63,8 +79,11 @@ class Scored:
     parts: dict[str, np.ndarray]
 
 
-def score(r: Rollouts, target: np.ndarray, weights: dict[str, float]) -> Scored:
-    """J = Σ w_m φ_m over the critics with a non-zero weight; blocked arcs (length 0) cost +inf."""
+def score(
+    r: Rollouts, target: np.ndarray, weights: dict[str, float], path_heading: float | None = None
+) -> Scored:
+    """J = Σ w_m φ_m over the critics with a non-zero weight; blocked arcs (length 0) cost +inf.
+    ``path_heading``: the path's direction at the carrot (rad, body frame), for ``path_align``."""
     total = np.zeros(r.curvature.size)
     parts: dict[str, np.ndarray] = {}
     for name, w in weights.items():
@@ -74,7 +93,7 @@ def score(r: Rollouts, target: np.ndarray, weights: dict[str, float]) -> Scored:
             fn = CRITICS[name]
         except KeyError:
             raise KeyError(f"unknown critic {name!r}; known: {', '.join(sorted(CRITICS))}") from None
-        part = w * fn(r, target)
+        part = w * (fn(r, target, path_heading) if name in PATH_CRITICS else fn(r, target))
         parts[name] = part
         total = total + part
     total = np.where(r.length > 0.0, total, np.inf)
