@@ -29,8 +29,8 @@ import numpy as np
 from agentd.core.config import RobotConfig
 from agentd.core.geometry import to_body
 from agentd.core.types import Command, Footprint, KinematicModel, Limits, RobotState
-from agentd.planner.arcs import Body, rollout, sample_curvatures
-from agentd.planner.carrot import carrot, closest_segment
+from agentd.planner.arcs import Body, free_path_lengths, rollout, sample_curvatures
+from agentd.planner.carrot import carrot, closest_segment, visible_carrot
 from agentd.planner.critics import score
 from agentd.planner.obstacles import WallCloud, robots_points
 from agentd.planner.speed import stopping_distance, time_optimal_speed
@@ -213,6 +213,10 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
 
     # 2. carrot
     target_map, progress = carrot(plan, pos, pcfg.carrot_dist, progress)
+    if pcfg.carrot_line_of_sight:
+        hw = spec.footprint.half_width + pcfg.obstacle_margin
+        walls_near = obs.world.cloud.near(own.pose.x, own.pose.y, pcfg.carrot_dist + hw)
+        target_map = visible_carrot(plan, pos, target_map, progress, walls_near, hw)
     memory = replace(memory, plan=plan, plan_goal=goal, progress=progress)
 
     # 3. top level: speed cap from the priority policy
@@ -248,6 +252,9 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
                 )
             if _rotation_free(pts, spec):
                 return _rotate_command(obs, bearing), replace(memory, turning=True, status="turn-in-place")
+            clear = _clear_for_rotation(pts, spec, pcfg.obstacle_margin)
+            if clear is not None:
+                return clear, replace(memory, turning=True, status="clear-to-turn")
             # a robot too close to turn in place would wait for ever (the others may be waiting for
             # it): plan an arc this cycle instead (its recovery backs off when pinned), and try
             # turning again next cycle
@@ -267,7 +274,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         predicted=pred,
     )
     weights = pcfg.weights.model_dump()
-    scored = score(ro, target, weights)
+    scored = score(ro, target, weights, _path_heading(plan, target_map, progress) - th)
     best = int(np.argmin(scored.total))
     pinned = not math.isfinite(scored.total[best]) or ro.length[best] < max(0.1, stop_d + 0.05)
     if memory.backup_until > obs.t or (pinned and v <= 0.05):
@@ -280,14 +287,26 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
             and _rotation_free(pts, spec)
         ):
             return _rotate_command(obs, bearing), replace(memory, status="pinned-turn")
+        if memory.backup_until <= obs.t and spec.can_turn_in_place and abs(bearing) > 0.15:
+            # it must turn but cannot here: move off to where it can (backing off straight and
+            # driving the same arc again would cycle against the obstacle for ever)
+            clear = _clear_for_rotation(pts, spec, pcfg.obstacle_margin)
+            if clear is not None:
+                return clear, replace(memory, status="clear-to-turn")
         rear = _rear_free(np.concatenate((pts, pred)) if pred.size else pts, spec, pcfg.obstacle_margin)
         if (rear >= 0.15 and own.twist.vx <= 1e-9) or (memory.backup_until > obs.t and rear >= 0.1):
             backup_s = BACKUP_S if spec.can_turn_in_place else 2.5 * BACKUP_S
             until = memory.backup_until if memory.backup_until > obs.t else obs.t + backup_s
             back = -min(BACKUP_SPEED, lim.max_speed)
             # a car backs off with the wheels turned away from the carrot (a three-point turn),
-            # so that the next forward attempt faces the carrot better
-            c_back = 0.0 if spec.can_turn_in_place else -math.copysign(lim.max_curvature, bearing)
+            # so that the next forward attempt faces the carrot better, where that curve is free
+            # (its front swings out: in a gap it would swing into the jamb) and else straighter
+            c_back = 0.0
+            if not spec.can_turn_in_place:
+                allp = np.concatenate((pts, pred)) if pred.size else pts
+                c_back = _reverse_curvature(
+                    allp, spec, pcfg.obstacle_margin, -math.copysign(lim.max_curvature, bearing)
+                )
             return Command(back, 0.0, back * c_back), replace(
                 memory, backup_until=until, status="backing-off"
             )
@@ -304,6 +323,11 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     v_max = min(lim.max_speed, cap, obs.world.graph.max_speed_near(pos))
     if abs(c) > 1e-9:
         v_max = min(v_max, lim.max_omega / abs(c))
+    # the yaw rate reaches the arc's (v·c) only at max_alpha: drive slowly enough that it does so
+    # within ``turn_lag`` metres, or the robot leaves the arc it checked (into a door jamb)
+    dw_per_v = abs(c - own.twist.omega / v) if v > 0.05 else abs(c)
+    if spec.can_turn_in_place and dw_per_v > 1e-6:
+        v_max = min(v_max, max(TURN_CREEP, math.sqrt(lim.max_alpha * pcfg.turn_lag / dw_per_v)))
     v_cmd = time_optimal_speed(v, float(ro.length[best]), v_max, lim.max_accel, lim.max_decel, obs.dt)
     w_now = own.twist.omega
     if spec.can_turn_in_place and abs(v_cmd * c - w_now) > lim.max_alpha * obs.dt * 1.5 and v <= 0.3:
@@ -315,6 +339,8 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
 
 BACKUP_S = 0.8  # s a pinned robot backs off for
 BACKUP_SPEED = 0.25  # m/s
+REVERSE_CHECK = 0.3  # m of a car's curved back-off that must be free
+TURN_CREEP = 0.3  # m/s: a robot may always go this fast while its yaw rate catches up with an arc
 
 
 def _rear_free(pts: np.ndarray, spec: RobotSpec, margin: float) -> float:
@@ -335,3 +361,76 @@ def _rotation_free(pts: np.ndarray, spec: RobotSpec) -> bool:
         return True
     r = spec.footprint.radius + 0.02
     return bool(np.min(pts[:, 0] ** 2 + pts[:, 1] ** 2) > r * r)
+
+
+def _clear_for_rotation(pts: np.ndarray, spec: RobotSpec, margin: float) -> Command | None:
+    """A slow move straight away from the obstacles inside the disc the footprint sweeps turning in
+    place, so that the robot can turn there: sideways and back for a holonomic robot, straight back
+    or ahead for one that cannot move sideways. None when no such move is free (body frame)."""
+    if pts.size == 0:
+        return None
+    r = spec.footprint.radius + 0.02
+    d = np.hypot(pts[:, 0], pts[:, 1])
+    inside = d < r
+    if not inside.any():
+        return None
+    # away from the intruding points, each weighted by how deep it intrudes
+    w = (r - d[inside]) / np.maximum(d[inside], 1e-6)
+    away = -np.array([np.sum(w * pts[inside, 0]), np.sum(w * pts[inside, 1])])
+    norm = float(np.hypot(*away))
+    if norm < 1e-9:
+        return None
+    ux, uy = away / norm
+    lim = spec.limits
+    speed = min(BACKUP_SPEED, lim.max_speed)
+    if lim.max_lateral_speed > 0.0:
+        vx, vy = ux * speed, uy * speed
+        if abs(vy) > lim.max_lateral_speed:
+            f = lim.max_lateral_speed / abs(vy)
+            vx, vy = vx * f, vy * f
+    elif abs(ux) > 0.5:
+        vx, vy = math.copysign(speed, ux), 0.0
+    else:
+        return None
+    # the move must keep the physical footprint (plus half the margin) off every point
+    fp = spec.footprint
+    h = 0.5 * margin
+    step = 0.1 / max(math.hypot(vx, vy), 1e-9)
+    qx = pts[:, 0] - vx * step
+    qy = pts[:, 1] - vy * step
+    hit = (qx > fp.rear - h) & (qx < fp.front + h) & (np.abs(qy) < fp.half_width + h)
+    if hit.any():
+        return None
+    return Command(vx, vy, 0.0)
+
+
+def _path_heading(plan: np.ndarray, point: np.ndarray, from_segment: int) -> float:
+    """Direction (rad, map frame) of the plan segment nearest ``point`` (at or after ``from_segment``)."""
+    if len(plan) < 2:
+        return 0.0
+    k, _, _ = closest_segment(plan, point, min(from_segment, len(plan) - 2))
+    d = plan[k + 1] - plan[k]
+    return math.atan2(float(d[1]), float(d[0]))
+
+
+def _reverse_curvature(pts: np.ndarray, spec: RobotSpec, margin: float, wanted: float) -> float:
+    """The curvature (1/m) for a car backing off: ``wanted`` if backing along it is free for
+    ``REVERSE_CHECK`` metres, else half of it, else straight (0, which the rear check covers).
+
+    Backing along curvature c is driving forward along c in the frame mirrored front to back
+    (x → −x), with the body's front and rear swapped, so the forward free-path check applies."""
+    if pts.size == 0:
+        return wanted
+    fp = spec.footprint
+    body = Body(-fp.rear, -fp.front, fp.half_width).inflate(0.5 * margin)
+    mirrored = np.column_stack((-pts[:, 0], pts[:, 1]))
+    outside = ~(
+        (mirrored[:, 0] > body.rear)
+        & (mirrored[:, 0] < body.front)
+        & (np.abs(mirrored[:, 1]) < body.half_width)
+    )
+    mirrored = mirrored[outside]
+    for c in (wanted, 0.5 * wanted):
+        if free_path_lengths(np.array([c]), mirrored, body, REVERSE_CHECK)[0] >= REVERSE_CHECK:
+            return c
+    return 0.0
