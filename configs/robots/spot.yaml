@@ -14,5 +14,8 @@ limits:
   max_lateral_speed: 0.5    # m/s
 planner:
   obstacle_margin: 0.1
+  # a 1.1 m body with 0.15 m to spare each side in a 1 m doorway must line up with the path before
+  # it, not aim a straight shot at the carrot and reach the opening at an angle
+  weights: {path_align: 0.3}
 localization: {source: exact}
 driver: {name: loopback}
