@@ -1,0 +1,76 @@
+"""Passing a tight opening: carrot line of sight, clearing room to turn, a car's back-off curve.
+
+Regression tests for the mixed-fleet doorway: a Spot (1.1 m long, 0.15 m to spare each side of the
+1 m doorway) that aimed a straight shot at a carrot beyond the door rounded the jamb, ended up
+crosswise at the door mouth and then backed off and drove at the jamb for ever.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from agentd.agent import Memory, Observation, RobotSpec, _reverse_curvature, decide
+from agentd.core.config import load_robot_config
+from agentd.core.types import Pose, RobotState, Twist
+from agentd.planner.carrot import _segment_clear, carrot, visible_carrot
+from agentd.sim.collision import robot_wall_contacts
+from agentd.sim.kinematics import KinematicState, step
+from agentd.sim.runner import RunSpec, _world, run_trial
+
+DT = 0.025
+
+
+def test_visible_carrot_is_pulled_back_behind_a_corner() -> None:
+    # a path that turns a corner around a wall block at x ≥ 1, y ≤ 1
+    path = np.array([[0.0, 0.0], [0.0, 2.0], [3.0, 2.0]])
+    walls = np.array([[1.0 + 0.05 * i, 1.0] for i in range(40)] + [[1.0, 1.0 - 0.05 * i] for i in range(40)])
+    p = np.array([0.0, 0.3])
+    target, seg = carrot(path, p, 2.5, 0)
+    assert not _segment_clear(p, target, walls, 0.35)  # the straight shot cuts the corner
+    vis = visible_carrot(path, p, target, seg, walls, 0.35)
+    assert _segment_clear(p, vis, walls, 0.35)
+    assert vis[0] < target[0]  # pulled back along the path, toward the corner
+    # with nothing in the way the carrot is unchanged
+    assert np.array_equal(visible_carrot(path, p, target, seg, np.zeros((0, 2)), 0.35), target)
+
+
+def test_spot_crosswise_at_the_door_mouth_gets_through() -> None:
+    # the pose the Spot used to be stuck in: in front of the 1 m doorway, turned crosswise, too close
+    # to the wall to turn in place (run without the simulator's deadlock rule: turning in place for
+    # a while is not moving, by SocialGym's rule)
+    w = _world("doorway")
+    spec = RobotSpec("r0", load_robot_config("spot"))
+    goal = (3.0, 0.0)
+    ks = KinematicState(Pose(-0.9, 0.13, -1.51), Twist())
+    mem = Memory()
+    for k in range(round(20.0 / DT)):
+        own = RobotState("r0", ks.pose, ks.twist, spec.footprint, spec.limits.max_speed, stamp=k * DT)
+        cmd, mem = decide(Observation(k * DT, own, (), goal, spec, w, DT), mem)
+        ks = step(ks, cmd, spec.limits, spec.model, DT)
+        assert not robot_wall_contacts(
+            np.array([[ks.pose.x, ks.pose.y, ks.pose.theta]]), [spec.footprint], w.walls
+        )
+        if mem.arrived:
+            break
+    assert mem.arrived, (ks.pose, mem.status)
+
+
+def test_mixed_doorway_trial_where_the_spot_rounded_the_jamb() -> None:
+    m, _ = run_trial(RunSpec("doorway", 3, trials=25, seed=1, kinds=("f110", "jackal", "spot")), 17)
+    assert m["success"] == 1.0
+    assert m["collisions"] == 0
+
+
+def test_car_backs_off_straight_where_a_curve_would_swing_into_the_jamb() -> None:
+    spec = RobotSpec("c0", load_robot_config("f110"))
+    c_max = spec.limits.max_curvature
+    # in the open the car backs off with the wheels turned
+    assert _reverse_curvature(np.zeros((0, 2)), spec, 0.08, c_max) == c_max
+    # inside a 0.5 m gap (jambs 0.25 m either side of the centreline, along the body), the front
+    # would swing into a jamb: back off straight
+    xs = np.arange(-0.6, 0.61, 0.05)
+    gap = np.concatenate([np.column_stack((xs, np.full_like(xs, s * 0.25))) for s in (-1.0, 1.0)])
+    assert _reverse_curvature(gap, spec, 0.08, c_max) == 0.0
+    assert math.isfinite(_reverse_curvature(gap, spec, 0.08, -c_max))
