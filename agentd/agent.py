@@ -371,7 +371,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     # the yaw rate reaches the arc's (v·c) only at max_alpha: drive slowly enough that it does so
     # within ``turn_lag`` metres, or the robot leaves the arc it checked (into a door jamb)
     dw_per_v = abs(c - own.twist.omega / v) if v > 0.05 else abs(c)
-    if spec.can_turn_in_place and dw_per_v > 1e-6:
+    if spec.can_turn_in_place and pcfg.turn_lag is not None and dw_per_v > 1e-6:
         v_max = min(v_max, max(TURN_CREEP, math.sqrt(lim.max_alpha * pcfg.turn_lag / dw_per_v)))
     v_cmd = time_optimal_speed(v, float(ro.length[best]), v_max, lim.max_accel, lim.max_decel, obs.dt)
     w_now = own.twist.omega

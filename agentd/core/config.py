@@ -145,8 +145,12 @@ class PlannerConfig(_Strict):
     robot_margin: float = Field(
         0.1, ge=0, le=1, description="extra margin around other robots' footprints (m)"
     )
-    turn_lag: float = Field(
-        0.3, gt=0, le=5, description="distance (m) within which the yaw rate must reach an arc's"
+    turn_lag: float | None = Field(
+        None,
+        gt=0,
+        le=5,
+        description="distance (m) within which the yaw rate must reach an arc's (slow-yawing robots "
+        "such as Spot); unset: no such speed limit",
     )
     point_spacing: float = Field(0.1, gt=0.005, le=0.5, description="wall/robot sampling spacing (m)")
     weights: CriticWeights = CriticWeights()

@@ -17,5 +17,7 @@ planner:
   # a 1.1 m body with 0.15 m to spare each side in a 1 m doorway must line up with the path before
   # it, not aim a straight shot at the carrot and reach the opening at an angle
   weights: {path_align: 0.3}
+  # its yaw rate follows an arc only at max_alpha: drive slowly enough that it does so within 0.3 m
+  turn_lag: 0.3
 localization: {source: exact}
 driver: {name: loopback}
