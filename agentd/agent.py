@@ -411,9 +411,15 @@ def _face_away_from_zones(obs: Observation) -> float | None:
     own = obs.own.pose
     fleet = Fleet.of([obs.own])
     tol = math.radians(pcfg.heading_tol_deg) + EXIT_HEADING
-    for zone in obs.world.zones:
-        view = zone_view(zone, fleet, pcfg.detect_dist + EXIT_DIST, tol)
-        if view.inside[0] or view.distance[0] > pcfg.detect_dist + EXIT_DIST or not view.member[0]:
+    reach = pcfg.detect_dist + EXIT_DIST
+    # only zones whose bounding box is within reach can hold it (vectorized pre-filter)
+    boxes = obs.world.zone_boxes
+    dx = np.maximum(np.maximum(boxes[:, 0] - own.x, 0.0), own.x - boxes[:, 2])
+    dy = np.maximum(np.maximum(boxes[:, 1] - own.y, 0.0), own.y - boxes[:, 3])
+    for k in np.flatnonzero(dx * dx + dy * dy <= reach * reach):
+        zone = obs.world.zones[k]
+        view = zone_view(zone, fleet, reach, tol)
+        if view.inside[0] or not view.member[0]:
             continue
         cx, cy = zone.centroid
         away = math.atan2(own.y - cy, own.x - cx)
