@@ -30,10 +30,11 @@ from agentd.core.config import RobotConfig
 from agentd.core.geometry import to_body
 from agentd.core.types import Command, Footprint, KinematicModel, Limits, RobotState
 from agentd.planner.arcs import Body, free_path_lengths, rollout, sample_curvatures
-from agentd.planner.carrot import carrot, closest_segment, visible_carrot
+from agentd.planner.carrot import carrot, closest_segment, shortcut_start, visible_carrot
 from agentd.planner.critics import score
 from agentd.planner.obstacles import WallCloud, robots_points
 from agentd.planner.speed import stopping_distance, time_optimal_speed
+from agentd.planner.window import yaw_window
 from agentd.priority.conflict import EXIT_DIST, EXIT_HEADING, Fleet, zone_view
 from agentd.priority.policy import snupi_priority
 
@@ -227,6 +228,10 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
             plan = obs.world.graph.plan(pos, np.array(goal))
         except ValueError:  # NoPathError is a MapError is a ValueError
             return _stop_command(obs), replace(memory, plan=None, plan_goal=goal, status="no-path")
+        hw = spec.footprint.half_width + pcfg.obstacle_margin
+        plan = shortcut_start(
+            plan, obs.world.cloud.near(own.pose.x, own.pose.y, SHORTCUT_LEN + hw), hw, SHORTCUT_LEN
+        )
         plan.setflags(write=False)
         progress = 0
 
@@ -294,6 +299,14 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     )
     scored = score(ro, target, dict(spec.weights), _path_heading(plan, target_map, progress) - th)
     best = int(np.argmin(scored.total))
+    if pcfg.yaw_slip is not None:
+        # the dynamic window: of the arcs the robot can follow from here (its yaw rate ramps), the
+        # best; if none of those is free, the best of all (the speed controller brakes for it)
+        kappa = own.twist.omega / v if v > 0.1 else memory.last_curvature
+        window = yaw_window(ro.curvature, v, own.twist.omega, kappa, lim, spec.model, obs.dt, pcfg.yaw_slip)
+        in_window = np.where(window, scored.total, np.inf)
+        if not window[best] and np.isfinite(in_window).any():
+            best = int(np.argmin(in_window))
     min_len = max(0.1, stop_d + 0.05)
     pinned = not math.isfinite(scored.total[best]) or ro.length[best] < min_len
     stuck = pinned and v <= 0.05 and memory.backup_until <= obs.t
@@ -321,6 +334,16 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
                         memory, detour_heading=heading, status="detour-turn"
                     )
                 memory = replace(memory, detour_heading=None)
+    if (
+        memory.backup_until > obs.t
+        and spec.can_turn_in_place  # a car's back-off is a three-point turn: it reorients the car
+        and cap > 0.05
+        and math.isfinite(scored.total[best])
+        and ro.length[best] >= DETOUR_MIN_LEN
+    ):
+        # the way ahead cleared while backing off (the robot it backed away from has passed, or
+        # its turn came): go on now rather than finish a manoeuvre that is no longer needed
+        memory = replace(memory, backup_until=-math.inf)
     if memory.backup_until > obs.t or (pinned and v <= 0.05):
         # recovery: a robot that can turn in place turns toward the carrot if that is safe;
         # otherwise it backs off a little (straight back, slowly) if the way behind is free
@@ -382,6 +405,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     return Command(v_cmd, 0.0, v_cmd * c), replace(memory, status="goto", last_curvature=c)
 
 
+SHORTCUT_LEN = 3.0  # m of a new plan's start within which vertices the robot can drive past are dropped
 BACKUP_S = 0.8  # s a pinned robot backs off for
 DETOUR_S = 3.0  # s a stuck robot keeps to the arcs that lead clear of the obstacle
 DETOUR_MIN_LEN = 0.6  # m: the free length of an arc that counts as a way round

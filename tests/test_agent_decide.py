@@ -324,3 +324,25 @@ def test_drives_round_a_robot_parked_on_the_plan(kind: str, parked_theta: float)
     assert rec.ended_by == "all_arrived"
     assert not any(robot_wall_contacts(p, rec.footprints, BOX) for p in rec.poses)
     assert not any(robot_robot_contacts(p, rec.footprints) for p in rec.poses)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_back_off_ends_once_the_way_ahead_is_clear(kind: str) -> None:
+    """A robot backing off from something that has since gone (the oncoming robot passed, its turn
+    came) drives on at once instead of finishing the manoeuvre; one still facing the wall keeps
+    backing off. A car's back-off is a three-point turn that reorients it: it always finishes."""
+    spec = spec_of("only-local", kind)
+    mem = dataclasses.replace(Memory(), backup_until=0.6, plan_goal=(8.5, 2.0))
+    _, clear = decide(observe(spec, Pose(1.5, 2.0, 0.0), (8.5, 2.0), t=0.1), mem)
+    if kind == "f110":
+        assert clear.status == "backing-off"
+        assert clear.backup_until == 0.6
+    else:
+        assert clear.status == "goto"
+        assert clear.backup_until < 0.1
+    # nose 3 cm from the far wall, the goal just ahead of it: nothing ahead is free
+    nose = spec.footprint.front + spec.config.planner.obstacle_margin * 0.3
+    mem = dataclasses.replace(mem, plan_goal=(9.95, 2.0))
+    cmd, blocked = decide(observe(spec, Pose(10.0 - nose, 2.0, 0.0), (9.95, 2.0), t=0.1), mem)
+    assert blocked.status == "backing-off"
+    assert cmd.vx < 0.0

@@ -152,6 +152,13 @@ class PlannerConfig(_Strict):
         description="distance (m) within which the yaw rate must reach an arc's (slow-yawing robots "
         "such as Spot); unset: no such speed limit",
     )
+    yaw_slip: float | None = Field(
+        0.15,
+        gt=0,
+        le=3.2,
+        description="dynamic window: sample only arcs whose yaw rate the robot reaches with at most "
+        "this heading lag (rad); unset: every arc, as if the yaw rate could jump",
+    )
     point_spacing: float = Field(0.1, gt=0.005, le=0.5, description="wall/robot sampling spacing (m)")
     weights: CriticWeights = CriticWeights()
 

@@ -110,3 +110,30 @@ def visible_carrot(
         if _segment_clear(p, q, walls, half_width):
             return q
     return target
+
+
+def shortcut_start(
+    path: np.ndarray, walls: np.ndarray, half_width: float, max_len: float = 3.0
+) -> np.ndarray:
+    """The path with its first vertices dropped where the robot can drive straight past them.
+
+    A global plan starts at the robot, runs to the nearest graph edge and along the graph. Where
+    that edge's nearest point is a node beside or behind the robot, the plan doubles back on
+    itself; the carrot then jumps between the leg back and the leg on, and the robot turns back
+    and forth on the spot. The start is joined instead to the farthest vertex within ``max_len`` m
+    of path length whose straight corridor of ``half_width`` (m) from the start is free of
+    ``walls`` (map frame points); the vertices past it stay. Returns ``path`` unchanged when no
+    vertex can be skipped."""
+    if len(path) < 3:
+        return path
+    legs = np.hypot(*np.diff(path, axis=0).T)
+    along = np.cumsum(legs)
+    best = 1
+    for k in range(2, len(path)):
+        if along[k - 1] > max_len:
+            break
+        if _segment_clear(path[0], path[k], walls, half_width):
+            best = k
+    if best == 1:
+        return path
+    return np.vstack((path[:1], path[best:]))

@@ -19,5 +19,9 @@ planner:
   weights: {path_align: 0.3}
   # its yaw rate follows an arc only at max_alpha: drive slowly enough that it does so within 0.3 m
   turn_lag: 0.3
+  # that speed limit already keeps it on the arcs it checks; the dynamic window on top of it (the
+  # arcs reachable with ≤ 0.15 rad of heading lag: ±0.77 rad/s of yaw rate at 2 rad/s²) left it
+  # too little to line up for the doorway (mixed doorway 3, trial 17: stuck before the wall)
+  yaw_slip: null
 localization: {source: exact}
 driver: {name: loopback}
