@@ -229,9 +229,8 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         except ValueError:  # NoPathError is a MapError is a ValueError
             return _stop_command(obs), replace(memory, plan=None, plan_goal=goal, status="no-path")
         hw = spec.footprint.half_width + pcfg.obstacle_margin
-        plan = shortcut_start(
-            plan, obs.world.cloud.near(own.pose.x, own.pose.y, SHORTCUT_LEN + hw), hw, SHORTCUT_LEN
-        )
+        cloud = obs.world.cloud
+        plan = shortcut_start(plan, lambda c, r: cloud.near(float(c[0]), float(c[1]), r), hw, SHORTCUT_LEN)
         plan.setflags(write=False)
         progress = 0
 
@@ -405,7 +404,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     return Command(v_cmd, 0.0, v_cmd * c), replace(memory, status="goto", last_curvature=c)
 
 
-SHORTCUT_LEN = 3.0  # m of a new plan's start within which vertices the robot can drive past are dropped
+SHORTCUT_LEN = 3.0  # m: a new plan's vertices this close (along it) to its start may be skipped
 BACKUP_S = 0.8  # s a pinned robot backs off for
 DETOUR_S = 3.0  # s a stuck robot keeps to the arcs that lead clear of the obstacle
 DETOUR_MIN_LEN = 0.6  # m: the free length of an arc that counts as a way round

@@ -41,29 +41,54 @@ def test_progress_never_goes_back() -> None:
     assert seg == 2
 
 
+def _near(points: np.ndarray):
+    def near(centre: np.ndarray, radius: float) -> np.ndarray:
+        return points[np.hypot(*(points - centre).T) <= radius] if len(points) else points
+
+    return near
+
+
+NO_WALLS = _near(np.zeros((0, 2)))
+
+
 def test_shortcut_start_drops_a_leg_back_to_the_graph() -> None:
     # the plan runs back to a node beside the robot before going on (the hallway's room nodes)
-    path = np.array([[0.0, 0.0], [-0.5, 0.0], [-0.5, 0.8], [1.2, 0.8], [6.0, 0.8]])
-    out = shortcut_start(path, np.zeros((0, 2)), 0.35)
-    assert out.tolist() == [[0.0, 0.0], [1.2, 0.8], [6.0, 0.8]]  # 6.0 is beyond 3 m of path
+    path = np.array([[0.0, 0.0], [-0.5, 0.0], [-0.5, 0.8], [6.0, 0.8], [9.0, 3.0]])
+    out = shortcut_start(path, NO_WALLS, 0.35)
+    # the vertices skipped lie within 3 m of the start (along the path); the one joined may be far
+    assert out.tolist() == [[0.0, 0.0], [6.0, 0.8], [9.0, 3.0]]
 
 
 def test_shortcut_start_keeps_vertices_a_wall_stands_between() -> None:
-    path = np.array([[0.0, 0.0], [-0.5, 0.0], [-0.5, 0.8], [1.2, 0.8]])
-    wall = np.array([[x, 0.4] for x in np.linspace(-0.2, 1.5, 30)])  # between the start and the leg on
-    out = shortcut_start(path, wall, 0.35)
+    path = np.array([[0.0, 0.0], [-0.5, 0.0], [-0.5, 0.8], [6.0, 0.8]])
+    wall = np.array([[x, 0.4] for x in np.linspace(-0.2, 6.5, 120)])  # between the start and the leg on
+    out = shortcut_start(path, _near(wall), 0.35)
     assert out.tolist() == path.tolist()
-    # a two-point plan and a plan that runs straight on are left alone
-    assert shortcut_start(path[:2], wall, 0.35).tolist() == path[:2].tolist()
+    # a wall far along the shortcut (beyond max_len of the start) is seen too
+    far_wall = np.array([[5.0, y] for y in np.linspace(0.0, 1.0, 30)])
+    assert shortcut_start(path, _near(far_wall), 0.35).tolist() == [[0.0, 0.0], [-0.5, 0.8], [6.0, 0.8]]
+    assert shortcut_start(path[:2], _near(wall), 0.35).tolist() == path[:2].tolist()
 
 
-def test_hallway_start_beside_its_room_node_heads_for_the_corridor() -> None:
+def test_shortcut_start_never_skips_vertices_beyond_max_len() -> None:
+    path = np.array([[0.0, 0.0], [-2.0, 0.0], [-2.0, 2.0], [5.0, 2.0]])  # 4 m back before going on
+    assert shortcut_start(path, NO_WALLS, 0.35, max_len=3.0).tolist() == [[0.0, 0.0], [-2.0, 2.0], [5.0, 2.0]]
+
+
+def test_real_plans_that_double_back_are_shortened() -> None:
     from agentd.sim.runner import _world
 
-    w = _world("hallway")
-    start = np.array([-7.05, -0.8])
-    plan = w.graph.plan(start, np.array([6.7, 0.3]))
-    assert plan[1][0] < start[0]  # the raw plan first goes back, away from the corridor
-    out = shortcut_start(plan, w.cloud.near(*start, 3.5), 0.35)
-    assert out[1][0] > start[0]  # the shortcut goes on toward it
-    assert np.allclose(out[-1], plan[-1])
+    def length(p: np.ndarray) -> float:
+        return float(np.hypot(*np.diff(p, axis=0).T).sum())
+
+    cases = [
+        ("hallway", (-7.05, -0.8), (6.7, 0.3)),  # beside its room node: the plan first goes back
+        ("doorway-swap", (2.14, 1.05), (7.15, 4.2)),  # past the door, replanning: back to the door node
+    ]
+    for name, start, goal in cases:
+        w = _world(name)
+        plan = w.graph.plan(np.array(start), np.array(goal))
+        out = shortcut_start(plan, lambda c, r, w=w: w.cloud.near(float(c[0]), float(c[1]), r), 0.35)
+        assert length(out) < length(plan) - 0.5, name
+        assert np.allclose(out[0], plan[0])
+        assert np.allclose(out[-1], plan[-1])

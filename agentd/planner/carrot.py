@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -113,26 +114,31 @@ def visible_carrot(
 
 
 def shortcut_start(
-    path: np.ndarray, walls: np.ndarray, half_width: float, max_len: float = 3.0
+    path: np.ndarray,
+    walls_near: Callable[[np.ndarray, float], np.ndarray],
+    half_width: float,
+    max_len: float = 3.0,
 ) -> np.ndarray:
     """The path with its first vertices dropped where the robot can drive straight past them.
 
     A global plan starts at the robot, runs to the nearest graph edge and along the graph. Where
     that edge's nearest point is a node beside or behind the robot, the plan doubles back on
     itself; the carrot then jumps between the leg back and the leg on, and the robot turns back
-    and forth on the spot. The start is joined instead to the farthest vertex within ``max_len`` m
-    of path length whose straight corridor of ``half_width`` (m) from the start is free of
-    ``walls`` (map frame points); the vertices past it stay. Returns ``path`` unchanged when no
+    and forth on the spot. The start is joined instead to the farthest vertex such that the
+    vertices skipped lie within ``max_len`` m of path length from the start and the straight
+    corridor of ``half_width`` (m) to it is free of walls. ``walls_near(centre, radius)`` returns the
+    wall points (map frame) within ``radius`` m of ``centre``. Returns ``path`` unchanged when no
     vertex can be skipped."""
     if len(path) < 3:
         return path
-    legs = np.hypot(*np.diff(path, axis=0).T)
-    along = np.cumsum(legs)
+    along = np.cumsum(np.hypot(*np.diff(path, axis=0).T))
     best = 1
     for k in range(2, len(path)):
-        if along[k - 1] > max_len:
+        if along[k - 2] > max_len:
             break
-        if _segment_clear(path[0], path[k], walls, half_width):
+        a, b = path[0], path[k]
+        reach = 0.5 * float(np.hypot(*(b - a))) + half_width
+        if _segment_clear(a, b, walls_near(0.5 * (a + b), reach), half_width):
             best = k
     if best == 1:
         return path
