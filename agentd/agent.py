@@ -261,6 +261,15 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     pts = to_body(now_map, own.pose.x, own.pose.y, th) if len(now_map) else np.zeros((0, 2))
     pred = to_body(pred_map, own.pose.x, own.pose.y, th) if len(pred_map) else np.zeros((0, 2))
 
+    if spec.can_turn_in_place and cap <= 0.05 and v <= 0.3 and _in_the_way(obs, memory):
+        # held for its turn right in the way of a robot whose turn comes first and that comes
+        # toward it (the oncoming batch of a head-on zone, leaving the zone where it waits): back
+        # off straight while that lasts and the way behind is free, to let it out
+        rear = _rear_free(np.concatenate((pts, pred)) if pred.size else pts, spec, pcfg.obstacle_margin)
+        if rear >= 0.15:
+            back = -min(BACKUP_SPEED, lim.max_speed)
+            return Command(back, 0.0, 0.0), replace(memory, status="make-way")
+
     if spec.can_turn_in_place:
         fov = math.radians(pcfg.local_fov_deg)
         turning = memory.turning
@@ -410,6 +419,9 @@ DETOUR_S = 3.0  # s a stuck robot keeps to the arcs that lead clear of the obsta
 DETOUR_MIN_LEN = 0.6  # m: the free length of an arc that counts as a way round
 BACKUP_SPEED = 0.25  # m/s
 REVERSE_CHECK = 0.3  # m of a car's curved back-off that must be free
+MAKE_WAY_DIST = 2.5  # m: a waiting robot this far ahead of an oncoming robot with the right of way backs off
+MAKE_WAY_SPEED = 0.3  # m/s: ... if that robot moves at least this fast
+MAKE_WAY_NEAR = 1.5  # m: ... or this far ahead of one that stands, facing it
 TURN_CREEP = 0.3  # m/s: a robot may always go this fast while its yaw rate catches up with an arc
 
 
@@ -418,6 +430,40 @@ def _waiting_turn(memory: Memory) -> bool:
     robot whose turn comes before its own, and it should wait behind it, not drive round it."""
     sigma = getattr(memory.priority, "sigma", None)
     return bool(sigma) and max(sigma.values()) > 1
+
+
+def _in_the_way(obs: Observation, memory: Memory) -> bool:
+    """True if a robot ahead of this one in σ (at a zone where this one waits) moves toward it and
+    this one stands in its lane: within ``MAKE_WAY_DIST`` ahead of it (``MAKE_WAY_NEAR`` ahead of
+    its heading if it stands) and closer to its line of travel than their half widths plus
+    margins (map frame)."""
+    prio = memory.priority
+    views = getattr(prio, "sigma_views", None) or {}
+    sigma = getattr(prio, "sigma", None) or {}
+    first: set[str] = set()
+    for zone, order in views.items():
+        turn = sigma.get(zone, 1)
+        first.update(order[: turn - 1])
+    if not first:
+        return False
+    own = obs.own
+    lane_pad = 2 * obs.spec.config.planner.obstacle_margin + obs.spec.config.planner.robot_margin
+    for o in obs.others:
+        if o.robot_id not in first or not (o.pose.is_finite() and o.twist.is_finite()):
+            continue
+        speed = math.hypot(o.twist.vx, o.twist.vy)
+        # its direction of travel in the map frame; one that stands (stuck in front of this one,
+        # say) is judged by its heading, nearer
+        moving = speed >= MAKE_WAY_SPEED
+        heading = o.pose.theta + (math.atan2(o.twist.vy, o.twist.vx) if moving else 0.0)
+        reach = MAKE_WAY_DIST if moving else MAKE_WAY_NEAR
+        dx, dy = own.pose.x - o.pose.x, own.pose.y - o.pose.y
+        c, s = math.cos(heading), math.sin(heading)
+        ahead, side = dx * c + dy * s, -dx * s + dy * c
+        lane = o.footprint.half_width + own.footprint.half_width + lane_pad
+        if 0.0 < ahead < reach and abs(side) < lane:
+            return True
+    return False
 
 
 def _face_away_from_zones(obs: Observation) -> float | None:
