@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from agentd.core.config import RobotConfig
-from agentd.core.geometry import to_body
-from agentd.core.types import Command, Footprint, KinematicModel, Limits, RobotState
+from agentd.core.geometry import boxes_near, relative, to_body
+from agentd.core.types import Command, Footprint, KinematicModel, Limits, Pose, RobotState
 from agentd.planner.arcs import Body, free_path_lengths, rollout, sample_curvatures
 from agentd.planner.carrot import carrot, closest_segment, shortcut_start, visible_carrot
 from agentd.planner.critics import score
@@ -260,12 +260,13 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     now_map, pred_map = _obstacle_points(obs, reach)
     pts = to_body(now_map, own.pose.x, own.pose.y, th) if len(now_map) else np.zeros((0, 2))
     pred = to_body(pred_map, own.pose.x, own.pose.y, th) if len(pred_map) else np.zeros((0, 2))
+    pts_and_pred = np.concatenate((pts, pred)) if pred.size else pts  # what a back-off must not hit
 
     if spec.can_turn_in_place and cap <= 0.05 and v <= 0.3 and _in_the_way(obs, memory):
         # held for its turn right in the way of a robot whose turn comes first and that comes
         # toward it (the oncoming batch of a head-on zone, leaving the zone where it waits): back
         # off straight while that lasts and the way behind is free, to let it out
-        rear = _rear_free(np.concatenate((pts, pred)) if pred.size else pts, spec, pcfg.obstacle_margin)
+        rear = _rear_free(pts_and_pred, spec, pcfg.obstacle_margin)
         if rear >= 0.15:
             back = -min(BACKUP_SPEED, lim.max_speed)
             return Command(back, 0.0, 0.0), replace(memory, status="make-way")
@@ -369,7 +370,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
             clear = _clear_for_rotation(pts, spec, pcfg.obstacle_margin)
             if clear is not None:
                 return clear, replace(memory, status="clear-to-turn")
-        rear = _rear_free(np.concatenate((pts, pred)) if pred.size else pts, spec, pcfg.obstacle_margin)
+        rear = _rear_free(pts_and_pred, spec, pcfg.obstacle_margin)
         if (rear >= 0.15 and own.twist.vx <= 1e-9) or (memory.backup_until > obs.t and rear >= 0.1):
             backup_s = BACKUP_S if spec.can_turn_in_place else 2.5 * BACKUP_S
             until = memory.backup_until if memory.backup_until > obs.t else obs.t + backup_s
@@ -379,9 +380,8 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
             # (its front swings out: in a gap it would swing into the jamb) and else straighter
             c_back = 0.0
             if not spec.can_turn_in_place:
-                allp = np.concatenate((pts, pred)) if pred.size else pts
                 c_back = _reverse_curvature(
-                    allp, spec, pcfg.obstacle_margin, -math.copysign(lim.max_curvature, bearing)
+                    pts_and_pred, spec, pcfg.obstacle_margin, -math.copysign(lim.max_curvature, bearing)
                 )
             return Command(back, 0.0, back * c_back), replace(
                 memory, backup_until=until, status="backing-off"
@@ -457,9 +457,8 @@ def _in_the_way(obs: Observation, memory: Memory) -> bool:
         moving = speed >= MAKE_WAY_SPEED
         heading = o.pose.theta + (math.atan2(o.twist.vy, o.twist.vx) if moving else 0.0)
         reach = MAKE_WAY_DIST if moving else MAKE_WAY_NEAR
-        dx, dy = own.pose.x - o.pose.x, own.pose.y - o.pose.y
-        c, s = math.cos(heading), math.sin(heading)
-        ahead, side = dx * c + dy * s, -dx * s + dy * c
+        me = relative(Pose(o.pose.x, o.pose.y, heading), own.pose)  # in its frame of travel
+        ahead, side = me.x, me.y
         lane = o.footprint.half_width + own.footprint.half_width + lane_pad
         if 0.0 < ahead < reach and abs(side) < lane:
             return True
@@ -482,10 +481,7 @@ def _face_away_from_zones(obs: Observation) -> float | None:
     tol = math.radians(pcfg.heading_tol_deg) + EXIT_HEADING
     reach = pcfg.detect_dist + EXIT_DIST
     # only zones whose bounding box is within reach can hold it (vectorized pre-filter)
-    boxes = obs.world.zone_boxes
-    dx = np.maximum(np.maximum(boxes[:, 0] - own.x, 0.0), own.x - boxes[:, 2])
-    dy = np.maximum(np.maximum(boxes[:, 1] - own.y, 0.0), own.y - boxes[:, 3])
-    for k in np.flatnonzero(dx * dx + dy * dy <= reach * reach):
+    for k in np.flatnonzero(boxes_near(obs.world.zone_boxes, np.array([[own.x, own.y]]), reach)):
         zone = obs.world.zones[k]
         view = zone_view(zone, fleet, reach, tol)
         if view.inside[0] or not view.member[0]:

@@ -66,3 +66,13 @@ def rectangle_outline(length: float, width: float, offset: float, spacing: float
     segs = np.column_stack((corners[:-1], corners[1:]))
     pts = sample_segments(segs, spacing)
     return np.unique(np.round(pts, 9), axis=0)
+
+
+def boxes_near(boxes: np.ndarray, xy: np.ndarray, reach: float) -> np.ndarray:
+    """(Z,) bool: the axis-aligned boxes (Z, 4) (xmin, ymin, xmax, ymax) with at least one of the
+    points ``xy`` (k, 2) within ``reach`` m of them (same frame)."""
+    x = xy[:, 0][None, :]
+    y = xy[:, 1][None, :]
+    dx = np.maximum(np.maximum(boxes[:, 0:1] - x, 0.0), x - boxes[:, 2:3])
+    dy = np.maximum(np.maximum(boxes[:, 1:2] - y, 0.0), y - boxes[:, 3:4])
+    return (dx * dx + dy * dy <= reach * reach).any(axis=1)

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from agentd.core.geometry import boxes_near
 from agentd.core.types import RobotState
 from agentd.priority.conflict import EXIT_DIST, MAX_PREDICT_S, Fleet, Track, smooth
 from agentd.priority.sigma import conflict_order
@@ -73,23 +74,13 @@ def _zones_on_path(obs: Observation, memory: Memory, length: float, near: float)
     the robot's plan: the conflicts it is heading into (DESIGN.md §1.2: zones on or near the plan)."""
     if not obs.world.zones:
         return []
-    return np.flatnonzero(_boxes_near(obs.world.zone_boxes, _path_ahead(obs, memory, length), near)).tolist()
-
-
-def _boxes_near(boxes: np.ndarray, xy: np.ndarray, reach: float) -> np.ndarray:
-    """(Z,) bool: the boxes (Z, 4) (xmin, ymin, xmax, ymax) with at least one of the points
-    ``xy`` (k, 2) within ``reach`` m (map frame)."""
-    x = xy[:, 0][None, :]
-    y = xy[:, 1][None, :]
-    dx = np.maximum(np.maximum(boxes[:, 0:1] - x, 0.0), x - boxes[:, 2:3])
-    dy = np.maximum(np.maximum(boxes[:, 1:2] - y, 0.0), y - boxes[:, 3:4])
-    return (dx * dx + dy * dy <= reach * reach).any(axis=1)
+    return np.flatnonzero(boxes_near(obs.world.zone_boxes, _path_ahead(obs, memory, length), near)).tolist()
 
 
 def _zones_with_robots(boxes: np.ndarray, fleet: Fleet, reach: float) -> np.ndarray:
     """(Z,) bool: the zones (by their boxes (Z, 4)) with at least one robot within ``reach`` of
     their bounding box (vectorized pre-filter: a zone nobody is near has an empty conflict set)."""
-    return _boxes_near(boxes, fleet.xy, reach)
+    return boxes_near(boxes, fleet.xy, reach)
 
 
 def _own_as_seen(published: tuple[RobotState, ...], obs: Observation) -> RobotState:
@@ -127,7 +118,7 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     world = obs.world
     zones = _zones_on_path(obs, memory, pcfg.detect_dist + TRACK_MARGIN, 1.0)
     own_xy = np.array([(own_pub.pose.x, own_pub.pose.y)], dtype=float)
-    near_me = np.flatnonzero(_boxes_near(world.zone_boxes, own_xy, pcfg.detect_dist + EXIT_DIST))
+    near_me = np.flatnonzero(boxes_near(world.zone_boxes, own_xy, pcfg.detect_dist + EXIT_DIST))
     tracked = {world.zone_first[i] for i in zones}
     zones += [int(i) for i in near_me if world.zone_first[i] not in tracked]
     if not zones:
