@@ -11,10 +11,11 @@ import math
 
 import numpy as np
 
-from agentd.agent import Memory, Observation, RobotSpec, _reverse_curvature, decide
+from agentd.agent import Memory, Observation, RobotSpec, decide
 from agentd.core.config import load_robot_config
 from agentd.core.types import Pose, RobotState, Twist
 from agentd.planner.carrot import _segment_clear, carrot, visible_carrot
+from agentd.recovery import reverse_curvature
 from agentd.sim.collision import robot_wall_contacts
 from agentd.sim.kinematics import KinematicState, step
 from agentd.sim.runner import RunSpec, _world, run_trial
@@ -69,10 +70,10 @@ def test_car_backs_off_straight_where_a_curve_would_swing_into_the_jamb() -> Non
     spec = RobotSpec("c0", load_robot_config("f110"))
     c_max = spec.limits.max_curvature
     # in the open the car backs off with the wheels turned
-    assert _reverse_curvature(np.zeros((0, 2)), spec, 0.08, c_max) == c_max
+    assert reverse_curvature(np.zeros((0, 2)), spec, 0.08, c_max) == c_max
     # inside a 0.5 m gap (jambs 0.25 m either side of the centreline, along the body), the front
     # would swing into a jamb: back off straight
     xs = np.arange(-0.6, 0.61, 0.05)
     gap = np.concatenate([np.column_stack((xs, np.full_like(xs, s * 0.25))) for s in (-1.0, 1.0)])
-    assert _reverse_curvature(gap, spec, 0.08, c_max) == 0.0
-    assert math.isfinite(_reverse_curvature(gap, spec, 0.08, -c_max))
+    assert reverse_curvature(gap, spec, 0.08, c_max) == 0.0
+    assert math.isfinite(reverse_curvature(gap, spec, 0.08, -c_max))

@@ -10,10 +10,11 @@ import math
 
 import pytest
 
-from agentd.agent import Memory, Observation, RobotSpec, _in_the_way
+from agentd.agent import Memory, Observation, RobotSpec
 from agentd.core.config import load_robot_config
 from agentd.core.types import Pose, RobotState, Twist
 from agentd.priority.policy import PriorityMemory
+from agentd.recovery import in_the_way
 from agentd.sim.runner import RunSpec, _world, run_trial
 
 SPEC = RobotSpec("r1", load_robot_config("jackal"))
@@ -45,14 +46,14 @@ def _mem(turn: int) -> Memory:
         (Pose(math.nan, 0.0, 0.0), Twist(1.0, 0.0, 0.0), 2, False),  # a broken observation is ignored
     ],
 )
-def test_in_the_way(pose: Pose, twist: Twist, turn: int, expected: bool) -> None:
-    assert _in_the_way(_obs(pose, twist), _mem(turn)) is expected
+def testin_the_way(pose: Pose, twist: Twist, turn: int, expected: bool) -> None:
+    assert in_the_way(_obs(pose, twist), _mem(turn)) is expected
 
 
 def test_a_robot_outside_any_conflict_never_makes_way() -> None:
     obs = _obs(Pose(-1.5, 0.0, 0.0), Twist(1.0, 0.0, 0.0))
-    assert _in_the_way(obs, Memory()) is False
-    assert _in_the_way(obs, Memory(priority=PriorityMemory())) is False
+    assert in_the_way(obs, Memory()) is False
+    assert in_the_way(obs, Memory(priority=PriorityMemory())) is False
 
 
 @pytest.mark.parametrize(("scenario", "n", "trial"), [("hallway", 3, 13), ("doorway-swap", 7, 0)])
