@@ -14,9 +14,15 @@ from agentd.sim.metrics import METRIC_NAMES
 COLUMNS = tuple(n for n in METRIC_NAMES if n != "overrun_share")
 
 
-def fmt(v: object) -> str:
+#: columns shown to more places: sigma_agreement is judged against 0.999 and 0.99
+PLACES = {"sigma_agreement": 4}
+
+
+def fmt(v: object, places: int | None = None) -> str:
     if v is None:
         return "–"
+    if isinstance(v, float) and places is not None:
+        return f"{v:.{places}f}"
     if isinstance(v, float):
         return f"{v:.2f}" if abs(v) >= 0.01 or v == 0 else f"{v:.3f}"
     return str(v)
@@ -32,7 +38,7 @@ def main(folder: str = "benchmarks/results/eval") -> None:
     for name, d in rows:
         print(
             f"| {name} | {d['robots']} | {d.get('episodes', d.get('trials'))} | "
-            + " | ".join(fmt(d.get(c)) for c in COLUMNS)
+            + " | ".join(fmt(d.get(c), PLACES.get(c)) for c in COLUMNS)
             + " |"
         )
 
