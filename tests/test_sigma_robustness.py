@@ -214,3 +214,39 @@ def test_own_state_is_judged_as_old_as_the_others_see_it() -> None:
     assert _own_as_seen(published, obs_with_age(dt)) is published[-1]
     assert _own_as_seen(published, obs_with_age(4 * dt)) is published[-4]
     assert _own_as_seen(published, obs_with_age(100.0)) is published[-1]  # too old: not a latency
+
+
+def test_a_robot_filters_its_own_first_states_as_the_others_receive_them() -> None:
+    """Before its first publication a robot's state is stamped now, as the others first receive it
+    (and receive again next cycle, one cycle late): its own track and the others' tracks of it then
+    take the same samples. When it stamped its very first state one cycle back, its own track took
+    one sample more, the two filters weighed the first motion differently, and two robots whose
+    times to the zone differed by just the tie threshold fell on either side of it for 1.2 s
+    (intersection 7, trial 22: σ agreement 0.898 under the default sensing)."""
+    import agentd.sim.simulator as sim
+    from agentd.sim.runner import RunSpec, run_trial
+
+    tracks: dict[tuple[float, str], dict] = {}
+    decide = sim.decide
+
+    def spy(obs, memory):
+        cmd, mem = decide(obs, memory)
+        if obs.t <= 0.2 and mem.priority is not None:
+            tracks[(round(obs.t, 6), obs.own.robot_id)] = dict(mem.priority.tracks)
+        return cmd, mem
+
+    sim.decide = spy
+    try:
+        m, _ = run_trial(RunSpec("intersection", 7, trials=25, seed=1), 22)
+    finally:
+        sim.decide = decide
+    assert m["success"] == 1.0
+    assert m["sigma_agreement"] == 1.0
+    # every robot's own track equals every other robot's track of it, sample for sample
+    compared = 0
+    for (t, me), mine in tracks.items():
+        for (t2, other), theirs in tracks.items():
+            if t2 == t and other != me and me in theirs and me in mine:
+                assert theirs[me][1:4] == pytest.approx(mine[me][1:4], abs=1e-12), (t, me, other)
+                compared += 1
+    assert compared > 0

@@ -107,9 +107,12 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     """Speed cap from this robot's σ in every conflict it is part of (see module docs)."""
     prev = memory.priority if isinstance(memory.priority, PriorityMemory) else PriorityMemory()
     pcfg = obs.spec.config.priority
-    own_last = prev.last_own if prev.last_own is not None else obs.own
-    # this robot's state as it published it last cycle, stamped then
-    own_last = replace(own_last, stamp=obs.t - obs.dt)
+    # this robot's state as it published it last cycle, stamped then; before its first
+    # publication, its state now (what the others will first receive, stamped now)
+    if prev.last_own is not None:
+        own_last = replace(prev.last_own, stamp=obs.t - obs.dt)
+    else:
+        own_last = replace(obs.own, stamp=obs.t)
     published = (*(p for p in prev.published if p.stamp > own_last.stamp - MAX_PREDICT_S), own_last)
     own_pub = _own_as_seen(published, obs)
     tracks, states = smooth(prev.tracks, [own_pub, *obs.others])
