@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from agentd.core.config import RobotConfig
-from agentd.core.geometry import boxes_near, to_body
+from agentd.core.geometry import boxes_near, to_body, wrap_angle
 from agentd.core.types import Command, Footprint, KinematicModel, Limits, RobotState
 from agentd.planner.arcs import Body, rollout, sample_curvatures
 from agentd.planner.carrot import carrot, closest_segment, shortcut_start, visible_carrot
@@ -347,7 +347,7 @@ def _face_away_from_zones(obs: Observation) -> float | None:
             continue
         cx, cy = zone.centroid
         away = math.atan2(own.y - cy, own.x - cx)
-        return math.atan2(math.sin(away - own.theta), math.cos(away - own.theta))
+        return wrap_angle(away - own.theta)
     return None
 
 

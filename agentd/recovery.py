@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from agentd.core.geometry import relative
+from agentd.core.geometry import relative, wrap_angle
 from agentd.core.types import Command, Limits, Pose
 from agentd.planner.arcs import Body, free_path_lengths, rollout
 
@@ -228,7 +228,7 @@ def detour(
             turn = escape_turn(near.pts, near.pred, spec, target)
             heading = None if turn is None else th + turn
         if heading is not None:
-            err = math.atan2(math.sin(heading - th), math.cos(heading - th))
+            err = wrap_angle(heading - th)
             if abs(err) > 0.1:
                 step = rotate_command(obs, err), replace(memory, detour_heading=heading, status="detour-turn")
                 return step, memory, best, pinned
