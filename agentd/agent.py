@@ -35,7 +35,7 @@ from agentd.planner.carrot import carrot, closest_segment, shortcut_start, visib
 from agentd.planner.critics import score
 from agentd.planner.obstacles import WallCloud, robots_points
 from agentd.planner.speed import stopping_distance, time_optimal_speed
-from agentd.planner.window import yaw_window
+from agentd.planner.window import lateral_speed_limit, lateral_window, yaw_window
 from agentd.priority.conflict import EXIT_DIST, EXIT_HEADING, Fleet, zone_view
 from agentd.priority.policy import snupi_priority
 from agentd.recovery import (
@@ -278,14 +278,16 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     )
     scored = score(ro, target, dict(spec.weights), _path_heading(plan, target_map, progress) - th)
     best = int(np.argmin(scored.total))
+    # the dynamic window: of the arcs the robot can follow from here (its yaw rate ramps, its
+    # lateral acceleration is limited), the best; if none of those is free, the best of all (the
+    # speed controller brakes for it)
+    window = lateral_window(ro.curvature, v, lim, obs.dt)
     if pcfg.yaw_slip is not None:
-        # the dynamic window: of the arcs the robot can follow from here (its yaw rate ramps), the
-        # best; if none of those is free, the best of all (the speed controller brakes for it)
         kappa = own.twist.omega / v if v > 0.1 else memory.last_curvature
-        window = yaw_window(ro.curvature, v, own.twist.omega, kappa, lim, spec.model, obs.dt, pcfg.yaw_slip)
-        in_window = np.where(window, scored.total, np.inf)
-        if not window[best] and np.isfinite(in_window).any():
-            best = int(np.argmin(in_window))
+        window &= yaw_window(ro.curvature, v, own.twist.omega, kappa, lim, spec.model, obs.dt, pcfg.yaw_slip)
+    in_window = np.where(window, scored.total, np.inf)
+    if not window[best] and np.isfinite(in_window).any():
+        best = int(np.argmin(in_window))
     min_len = max(0.1, stop_d + 0.05)
     pinned = not math.isfinite(scored.total[best]) or ro.length[best] < min_len
     step, memory, best, pinned = detour(obs, memory, near, ro, scored, best, pinned, v, target)
@@ -297,15 +299,17 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         return step
     if not math.isfinite(scored.total[best]):
         # no arc can be stopped on in time: brake as hard as allowed along the arc with the most
-        # room (braking straight would leave the curve the robot is on, e.g. into a door jamb)
-        c_room = float(ro.curvature[int(np.argmax(ro.free_path))])
+        # room that the robot can still follow (braking straight would leave the curve the robot is
+        # on, e.g. into a door jamb; swinging to a sharp arc the other way does not follow it either)
+        room = np.where(window, ro.free_path, -np.inf) if window.any() else ro.free_path
+        c_room = float(ro.curvature[int(np.argmax(room))])
         v_b = brake(v, spec, obs.dt)
         return Command(v_b, 0.0, v_b * c_room), replace(memory, status="blocked", last_curvature=c_room)
 
     c = float(ro.curvature[best])
     v_max = min(lim.max_speed, cap, obs.world.graph.max_speed_near(pos))
     if abs(c) > 1e-9:
-        v_max = min(v_max, lim.max_omega / abs(c))
+        v_max = min(v_max, lim.max_omega / abs(c), lateral_speed_limit(c, lim))
     # the yaw rate reaches the arc's (v·c) only at max_alpha: drive slowly enough that it does so
     # within ``turn_lag`` metres, or the robot leaves the arc it checked (into a door jamb)
     dw_per_v = abs(c - own.twist.omega / v) if v > 0.05 else abs(c)

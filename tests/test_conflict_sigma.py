@@ -210,6 +210,25 @@ def test_robot_that_left_is_dropped_from_prev_committed() -> None:
     assert order_ids([inside], prev=("ghost", "b")) == ("b",)  # unknown ids are ignored
 
 
+def test_a_robot_backing_up_gives_up_its_commitment_and_recommits_behind() -> None:
+    # a committed first, b committed second, both inside; a backs off the jamb (reversing)
+    a_back = rs("a", 6.0, 4.2, NORTH, v=-0.25)
+    b = rs("b", 4.5, 6.0, EAST, v=0.5)
+    fleet = Fleet.of([a_back, b])
+    c = conflict_order(BIG, fleet, DETECT, TOL, ("a", "b"))
+    assert c is not None and c.committed.tolist() == [False, True]
+    assert tuple(fleet.ids[i] for i in c.order) == ("b", "a")
+    # it re-commits once it drives on, behind b, which kept its commitment meanwhile
+    a_on = rs("a", 6.0, 4.1, NORTH, v=0.3)
+    assert order_ids([a_on, b], BIG, prev=("b",)) == ("b", "a")
+    # an observer that starts watching now, without that history, ranks them the same way:
+    # both new to it, b nearer the conflict point
+    assert order_ids([a_on, b], BIG) == ("b", "a")
+    # creeping backwards slower than REVERSE_SPEED (or speed noise on a standing robot) is not backing up
+    a_creep = rs("a", 6.0, 4.2, NORTH, v=-0.05)
+    assert order_ids([a_creep, b], BIG, prev=("a", "b")) == ("a", "b")
+
+
 # --------------------------------------------------------------------------- agreement
 
 grid = st.integers(min_value=0, max_value=24).map(lambda i: i * 0.5 - 1.0)  # coarse: exact ties

@@ -3,12 +3,15 @@
 Checked against the kinematic model the simulator and the loopback driver integrate with: an arc
 inside the window is reached with at most ``slip`` rad of heading lag; the 1.5 m/s Jackal that
 picked a c = −2.5 arc and then c = +2.2 a cycle later (doorway 10, trial 10 at 7bdec84, a jamb
-contact) can no longer do so; and decide() keeps its choice inside the window.
+contact) can no longer do so; and decide() keeps its choice inside the window. With a
+``max_lateral_accel`` the window also leaves out arcs too sharp for the speed, and decide() drives
+its arcs within that limit.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -18,7 +21,7 @@ from hypothesis import strategies as st
 from agentd.agent import Memory, Observation, RobotSpec, decide
 from agentd.core.config import load_robot_config
 from agentd.core.types import Command, KinematicModel, Pose, RobotState, Twist
-from agentd.planner.window import MIN_SPEED, yaw_window
+from agentd.planner.window import MIN_SPEED, lateral_speed_limit, lateral_window, yaw_window
 from agentd.sim.kinematics import KinematicState, step
 from agentd.sim.runner import RunSpec, _world, run_trial
 
@@ -114,12 +117,62 @@ def test_decide_keeps_to_the_window_at_speed() -> None:
     assert mem.last_curvature > 0.5  # it keeps turning left for now rather than reversing at once
 
 
-@pytest.mark.parametrize(("scenario", "n", "trial"), [("doorway", 10, 10), ("intersection", 7, 13)])
+@given(
+    v=st.floats(0.0, 2.0),
+    c=st.lists(st.floats(-2.5, 2.5), min_size=1, max_size=8),
+    a_lat=st.floats(0.5, 8.0),
+)
+def test_the_lateral_window_keeps_arcs_within_the_limit_after_one_braking_period(
+    v: float, c: list[float], a_lat: float
+) -> None:
+    lim = replace(JACKAL.limits, max_lateral_accel=a_lat)
+    curv = np.array(c)
+    mask = lateral_window(curv, v, lim, DT)
+    v_lo = max(v - lim.max_decel * DT, 0.0)
+    assert np.array_equal(mask, v_lo**2 * np.abs(curv) <= a_lat)
+    # an arc the window keeps can be driven within the limit at some speed reachable next period
+    for k in np.flatnonzero(mask):
+        assert min(v, lateral_speed_limit(float(curv[k]), lim)) >= v_lo - 1e-9
+    # without the limit every arc is in
+    assert lateral_window(curv, v, replace(lim, max_lateral_accel=None), DT).all()
+    assert math.isinf(lateral_speed_limit(1.0, replace(lim, max_lateral_accel=None)))
+
+
+def test_the_jackal_config_limits_lateral_acceleration() -> None:
+    # the doorway 10, trial 11 contact of a0bfbc1: 4 rad/s arcs at 1.8 m/s (7 m/s²)
+    assert JACKAL.limits.max_lateral_accel == 3.0
+    assert SPOT.limits.max_lateral_accel is None  # 1 m/s at 1 rad/s: 1 m/s² at most anyway
+
+
+def test_decide_drives_its_arcs_within_the_lateral_limit() -> None:
+    # a Jackal in the open middle of the intersection, at 300 random speeds, yaw rates and goals
+    # (without the speed limit on sharp arcs, about one in six of these commands exceeds 3 m/s²)
+    w = _world("intersection")
+    a_lat = JACKAL.limits.max_lateral_accel
+    assert a_lat is not None
+    rng = np.random.default_rng(0)
+    driven = 0
+    for _ in range(300):
+        v, omega = rng.uniform(0.0, 2.0), rng.uniform(-4.0, 4.0)
+        goal = (float(rng.uniform(-6.0, 6.0)), float(rng.uniform(-6.0, 6.0)))
+        own = RobotState("r0", Pose(0.0, 0.0, 0.0), Twist(v, 0.0, omega), JACKAL.footprint, 2.0)
+        cmd, mem = decide(Observation(0.0, own, (), goal, JACKAL, w, DT), Memory())
+        if mem.status == "goto":
+            driven += 1
+            assert abs(cmd.vx * cmd.omega) <= a_lat + 1e-9, (v, omega, goal, cmd)
+    assert driven > 100
+
+
+@pytest.mark.parametrize(
+    ("scenario", "n", "trial"), [("doorway", 10, 10), ("intersection", 7, 13), ("doorway", 10, 11)]
+)
 def test_trials_that_left_their_checked_arc_at_speed_no_longer_touch(
     scenario: str, n: int, trial: int
 ) -> None:
     # the two contacts of the 7bdec84 evaluation: both the planner asking for a yaw rate the Jackal
-    # could not reach at 1.5-2 m/s
+    # could not reach at 1.5-2 m/s; and the one of a0bfbc1 (doorway 10, trial 11): a Jackal at
+    # 1.8 m/s on 4 rad/s arcs (7 m/s² lateral) found every arc too short to stop on, and braked
+    # along a sharp arc the other way into the lower jamb
     m, _ = run_trial(RunSpec(scenario, n, trials=25, seed=1), trial)
     assert m["collisions"] == 0
     assert m["success"] == 1.0

@@ -250,3 +250,16 @@ def test_a_robot_filters_its_own_first_states_as_the_others_receive_them() -> No
                 assert theirs[me][1:4] == pytest.approx(mine[me][1:4], abs=1e-12), (t, me, other)
                 compared += 1
     assert compared > 0
+
+
+def test_a_robot_that_backs_off_in_the_door_gives_up_its_turn_for_every_observer() -> None:
+    """doorway 10, trial 24 (after the lateral-acceleration limit): r5, first in σ, backed off the
+    upper jamb inside the zone and r6 went through the door ahead of it. r5 and r6 kept r5's old
+    turn (committed, by hysteresis); r8, which started tracking the zone while r5 backed off, saw
+    both commit at once and ranked r6 first: 1.2 s of disagreement, agreement 0.957 under the
+    default sensing. A robot backing up is not committed, so every observer ranks it anew."""
+    from agentd.sim.runner import RunSpec, run_trial
+
+    m, _ = run_trial(RunSpec("doorway", 10, trials=25, seed=1), 24)
+    assert m["success"] == 1.0
+    assert m["sigma_agreement"] == 1.0

@@ -115,6 +115,14 @@ class LimitsConfig(_Strict):
     max_omega: float = Field(gt=0, le=20, description="rad/s")
     max_alpha: float = Field(gt=0, le=100, description="rad/s²")
     max_lateral_speed: float = Field(0.0, ge=0, le=10, description="m/s, holonomic robots only")
+    max_lateral_accel: float | None = Field(
+        None,
+        gt=0,
+        le=50,
+        description="m/s²: the local planner keeps the centripetal acceleration v²·|c| = v·|ω| of the "
+        "arcs it drives below this (it samples sharper arcs only at speeds where they fit, and slows "
+        "for them); unset: no such limit",
+    )
 
 
 class CriticWeights(_Strict):
@@ -225,6 +233,7 @@ class RobotConfig(_Strict):
             max_curvature=self.kinematics.curvature_limit(),
             max_lateral_speed=lim.max_lateral_speed,
             max_curvature_rate=self.kinematics.max_curvature_rate,
+            max_lateral_accel=lim.max_lateral_accel,
         )
 
     def envelope_width(self) -> float:

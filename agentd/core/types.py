@@ -114,6 +114,7 @@ class Limits:
     max_curvature: float
     max_lateral_speed: float = 0.0  # holonomic robots only
     max_curvature_rate: float = 20.0  # Ackermann steering rate, (1/m)/s
+    max_lateral_accel: float | None = None  # m/s², centripetal v·|ω| the planner drives at; None: no limit
 
 
 @dataclass(frozen=True, slots=True)

@@ -16,7 +16,12 @@ is reached:
 * Ackermann: the curvature ramps at r = max_curvature_rate, so a = v·r and Δω = v·|c − κ|, which
   gives |c − κ| ≤ sqrt(2·r·slip / v).
 
-Below ``min_speed`` (m/s) every arc is in the window: the robot is starting, creeping or turning in
+A robot with a ``max_lateral_accel`` a_lat (m/s²) also leaves out the arcs it could not drive
+within it even after one period of full braking: v'²·|c| > a_lat with v' = v − max_decel·dt
+(:func:`lateral_window`). At 1.8 m/s a Jackal otherwise picks 4 rad/s arcs (7 m/s²) and, a cycle
+later, finds every arc too short to stop on.
+
+Below ``min_speed`` (m/s) every arc is in the yaw window: the robot is starting, creeping or turning in
 place (the planner settles the yaw rate before it drives off), and it travels too little while the
 yaw rate ramps to matter.
 """
@@ -58,3 +63,23 @@ def yaw_window(
     e_lo = v_lo * curvature - omega
     mismatch = np.where(e_hi * e_lo <= 0.0, 0.0, np.minimum(np.abs(e_hi), np.abs(e_lo)))
     return mismatch <= dw
+
+
+def lateral_window(curvature: np.ndarray, v: float, lim: Limits, dt: float) -> np.ndarray:
+    """Boolean mask over ``curvature`` (1/m): the arcs whose centripetal acceleration fits within
+    ``lim.max_lateral_accel`` (m/s²) at the speed ``v`` (m/s) leaves after one period ``dt`` (s) of
+    full braking. Every arc when the robot has no such limit."""
+    a_lat = lim.max_lateral_accel
+    if a_lat is None:
+        return np.ones(curvature.shape, dtype=bool)
+    v_lo = max(v - lim.max_decel * dt, 0.0)
+    return v_lo * v_lo * np.abs(curvature) <= a_lat
+
+
+def lateral_speed_limit(curvature: float, lim: Limits) -> float:
+    """The highest speed (m/s) at which an arc of ``curvature`` (1/m) keeps v²·|c| ≤ max_lateral_accel
+    (inf without that limit, or on a straight arc)."""
+    a_lat = lim.max_lateral_accel
+    if a_lat is None or abs(curvature) < 1e-9:
+        return math.inf
+    return math.sqrt(a_lat / abs(curvature))

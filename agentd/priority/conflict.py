@@ -55,6 +55,11 @@ TRACK_TIMEOUT_S = 1.0
 #: Observations older than this (s) at the reference time are taken as they are, not extrapolated
 #: (a robot not heard from for that long is better left where it was last seen).
 MAX_PREDICT_S = 0.5
+#: A robot observed backing up faster than this (m/s) is reversing (it gives up a commitment, see
+#: ``agentd.priority.sigma``); well above the speed noise, so a standing robot never reads as one,
+#: and off the speeds an accelerating robot steps through (multiples of 0.025–0.15 m/s per cycle),
+#: where the last bit of a float decides which side of the threshold it is on.
+REVERSE_SPEED = 0.12
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,6 +72,7 @@ class Fleet:
     speed: np.ndarray  # (m,) forward speed, m/s
     max_speed: np.ndarray  # (m,)
     length: np.ndarray  # (m,) footprint length, m
+    reversing: np.ndarray | None = None  # (m,) bool: backing up faster than REVERSE_SPEED; None: none
 
     @classmethod
     def of(cls, states: list[RobotState]) -> Fleet:
@@ -77,6 +83,7 @@ class Fleet:
             np.array([max(s.twist.vx, 0.0) for s in states], dtype=float),
             np.array([s.max_speed for s in states], dtype=float),
             np.array([s.footprint.length for s in states], dtype=float),
+            np.array([s.twist.vx < -REVERSE_SPEED for s in states], dtype=bool),
         )
 
     @classmethod
@@ -94,6 +101,7 @@ class Fleet:
         xy: list[tuple[float, float]] = []
         heading: list[float] = []
         speed: list[float] = []
+        reversing: list[bool] = []
         for k, st in enumerate(states):
             age = t_ref - st.stamp
             p, tw = st.pose, st.twist
@@ -101,6 +109,7 @@ class Fleet:
                 xy.append((p.x, p.y))
                 heading.append(p.theta)
                 speed.append(max(tw.vx, 0.0))
+                reversing.append(tw.vx < -REVERSE_SPEED)
                 continue
             a = accel[k] if accel is not None else 0.0
             v_end = tw.vx + a * age
@@ -110,6 +119,7 @@ class Fleet:
             xy.append((x, y))
             heading.append(th)
             speed.append(max(v_end, 0.0))
+            reversing.append(v_end < -REVERSE_SPEED)
         return cls(
             tuple(s.robot_id for s in states),
             np.array(xy, dtype=float).reshape(-1, 2),
@@ -117,6 +127,7 @@ class Fleet:
             np.array(speed, dtype=float),
             np.array([s.max_speed for s in states], dtype=float),
             np.array([s.footprint.length for s in states], dtype=float),
+            np.array(reversing, dtype=bool),
         )
 
 

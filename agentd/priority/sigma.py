@@ -11,11 +11,12 @@ gossiped max speed. A robot bids its own ζ truthfully (dominant in the auction,
 proxy bids, so every member ranks the same numbers and — with the deterministic tie-break by robot
 id — gets the same σ.
 
-σ holds steady: robots already **committed** to the zone (inside it, or unable to stop before it)
-keep their turn, in the order they committed, ahead of everyone who is not; a robot that clears the
-zone leaves C and everyone behind moves up; a newcomer joins behind the committed robots. Because
-the lower turns are slowed down by the speed policy, the order the valuations give is
-self-reinforcing: a robot behind never catches up on the valuation of the robot ahead.
+σ holds steady: robots already **committed** to the zone (inside it, or unable to stop before it,
+and not backing up) keep their turn, in the order they committed, ahead of everyone who is not; a
+robot that clears the zone leaves C and everyone behind moves up; a newcomer joins behind the
+committed robots. Because the lower turns are slowed down by the speed policy, the order the
+valuations give is self-reinforcing: a robot behind never catches up on the valuation of the robot
+ahead.
 
 Robots evaluate **their own state as they published it** (the state others see), not their fresher
 local one, so all members rank identical inputs under the default sensing.
@@ -97,11 +98,16 @@ def conflict_order(
     s = progress_to_point(fleet, zone.centroid, view.inside | (view.distance <= EXIT_INSIDE))
     zeta = valuations(s, fleet.max_speed)
     stop = fleet.speed**2 / (2.0 * COMMIT_DECEL) + COMMIT_SLACK
-    committed = view.member & (view.inside | (view.distance <= stop))
+    # a robot backing up (out of the way, or off a jamb) is not committed, even inside the zone: it
+    # has given up its turn, and re-commits behind the robots committed meanwhile. Without this, the
+    # robots that saw it commit keep its old turn while one that starts watching it now does not
+    # (doorway 10, trial 24: r5 backed off the jamb, r6 went through, r8 then joined: 0.957 agreement)
+    forward = view.member if fleet.reversing is None else view.member & ~fleet.reversing
+    committed = forward & (view.inside | (view.distance <= stop))
     if prev_committed:
         was_c = np.zeros(len(fleet.ids), dtype=bool)
         was_c[[index[r] for r in prev_committed if r in index]] = True
-        committed |= view.member & was_c & (view.distance <= stop + COMMIT_HYST)
+        committed |= forward & was_c & (view.distance <= stop + COMMIT_HYST)
     kept = [index[r] for r in prev_committed if r in index and committed[index[r]]]
     kept_set = set(kept)
     new_committed = np.array([i for i in members if committed[i] and i not in kept_set], dtype=int)

@@ -11,6 +11,7 @@ limits:
   max_decel: 4.0            # m/s²
   max_omega: 4.0            # rad/s
   max_alpha: 25.0           # rad/s² (jackal_control: angular max_acceleration 25)
+  max_lateral_accel: 3.0     # m/s², v·|ω| on the arcs it drives (7 m/s² swings at 1.8 m/s hit a door jamb)
 planner:
   obstacle_margin: 0.1
   carrot_dist: 1.0
