@@ -133,13 +133,18 @@ def run(
     ] = None,
     speed_policy: Annotated[
         str | None,
-        typer.Option("--speed-policy", help="How σ limits speed: 'headway' (default) or 'inverse-sigma'."),
+        typer.Option(
+            "--speed-policy",
+            help="How σ limits speed: 'gated-headway' (default: the robot config's), 'headway' or "
+            "'inverse-sigma' (the paper's V_MAX/σ).",
+        ),
     ] = None,
     sensing: Annotated[
         str,
         typer.Option(
-            help="Sensing model: 'default' (others seen one cycle late) or 'faulty' "
-            "(2 cm noise, 100 ms latency, 5% drops)."
+            help="Sensing model: 'default' (others seen one cycle late), 'noisy' (2 cm position "
+            "noise, 100 ms latency) or 'faulty' (noisy, plus 0.02 rad heading and 0.02 m/s speed "
+            "noise and 5% drops)."
         ),
     ] = "default",
     jobs: Annotated[

@@ -191,6 +191,20 @@ def test_faulty_sensing_agreement_in_a_short_doorway_episode() -> None:
     assert m["sigma_agreement"] is not None and m["sigma_agreement"] >= 0.97
 
 
+def test_the_named_sensing_models() -> None:
+    from agentd.sim.simulator import SensingModel
+
+    noisy = SensingModel.named("noisy")  # the issue's condition: 2 cm noise, 100 ms latency
+    assert (noisy.latency_steps, noisy.noise_pos) == (4, 0.02)
+    assert (noisy.noise_theta, noisy.noise_vel, noisy.drop_prob) == (0.0, 0.0, 0.0)
+    faulty = SensingModel.named("faulty")  # that and more
+    assert (faulty.latency_steps, faulty.noise_pos) == (4, 0.02)
+    assert faulty.noise_theta > 0 and faulty.noise_vel > 0 and faulty.drop_prob > 0
+    assert not SensingModel.named("default").noisy and noisy.noisy
+    with pytest.raises(ValueError, match="known: default, noisy, faulty"):
+        SensingModel.named("lossy")
+
+
 def test_own_state_is_judged_as_old_as_the_others_see_it() -> None:
     """Under a network latency of several cycles, a robot ranks its own published state of about
     that age (what the others have of it), not its fresher last one; one cycle late it is the last."""

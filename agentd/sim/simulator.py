@@ -46,9 +46,12 @@ class SensingModel:
 
     @classmethod
     def named(cls, name: str, dt: float = DT) -> SensingModel:
-        """``default`` or ``faulty`` (2 cm noise, 100 ms latency, 5 % drops)."""
+        """``default``; ``noisy``: 2 cm position noise and 100 ms latency, nothing else; or ``faulty``:
+        that, plus 0.02 rad heading and 0.02 m/s speed noise and 5 % dropped messages."""
         if name == "default":
             return cls()
+        if name == "noisy":
+            return cls(latency_steps=max(1, round(0.1 / dt)), noise_pos=0.02)
         if name == "faulty":
             return cls(
                 latency_steps=max(1, round(0.1 / dt)),
@@ -57,7 +60,7 @@ class SensingModel:
                 noise_vel=0.02,
                 drop_prob=0.05,
             )
-        raise ValueError(f"unknown sensing model {name!r}; known: default, faulty")
+        raise ValueError(f"unknown sensing model {name!r}; known: default, noisy, faulty")
 
     @property
     def noisy(self) -> bool:
