@@ -28,15 +28,15 @@ from typing import Any
 import numpy as np
 
 from agentd.core.config import RobotConfig
-from agentd.core.geometry import boxes_near, to_body, wrap_angle
-from agentd.core.types import Command, Footprint, KinematicModel, Limits, RobotState
+from agentd.core.geometry import advance_pose, boxes_near, to_body, wrap_angle
+from agentd.core.types import Command, Footprint, KinematicModel, Limits, Pose, RobotState
 from agentd.planner.arcs import Body, rollout, sample_curvatures
 from agentd.planner.carrot import carrot, closest_segment, shortcut_start, visible_carrot
 from agentd.planner.critics import score
 from agentd.planner.obstacles import WallCloud, robots_points
 from agentd.planner.speed import stopping_distance, time_optimal_speed
 from agentd.planner.window import lateral_speed_limit, lateral_window, yaw_window
-from agentd.priority.conflict import EXIT_DIST, EXIT_HEADING, Fleet, zone_view
+from agentd.priority.conflict import EXIT_DIST, EXIT_HEADING, MAX_PREDICT_S, Fleet, zone_view
 from agentd.priority.policy import snupi_priority
 from agentd.recovery import (
     Near,
@@ -184,8 +184,23 @@ def _obstacle_points(obs: Observation, reach: float) -> tuple[np.ndarray, np.nda
     ]
     if not near:
         return walls, np.zeros((0, 2))
+    near = [_brought_forward(o, obs.t - o.stamp - obs.dt) for o in near]
     now, ahead = robots_points(near, spacing, horizon, inflate=obs.spec.config.planner.robot_margin)
     return np.concatenate((walls, now)), ahead
+
+
+def _brought_forward(other: RobotState, extra: float) -> RobotState:
+    """``other`` moved along its observed twist for ``extra`` seconds: the part of its observation's
+    age beyond one control period (the nominal gossip latency, which the robot margin and the
+    prediction already cover). Under 100 ms of latency a robot otherwise avoids where the others
+    were 75 ms ago, 0.15 m behind a robot at 2 m/s (noisy doorway 10, trial 21: a contact between
+    two robots driving off side by side). Stale robots, and ages beyond ``MAX_PREDICT_S`` (a
+    clock that disagrees), are left where they were seen."""
+    if other.stale or not (1e-6 < extra <= MAX_PREDICT_S):
+        return other
+    p, tw = other.pose, other.twist
+    x, y, th = advance_pose(p.x, p.y, p.theta, tw.vx, tw.vy, tw.omega, extra)
+    return replace(other, pose=Pose(x, y, wrap_angle(th)))
 
 
 def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:

@@ -346,3 +346,35 @@ def test_a_back_off_ends_once_the_way_ahead_is_clear(kind: str) -> None:
     cmd, blocked = decide(observe(spec, Pose(10.0 - nose, 2.0, 0.0), (9.95, 2.0), t=0.1), mem)
     assert blocked.status == "backing-off"
     assert cmd.vx < 0.0
+
+
+def test_others_seen_late_are_brought_forward_by_the_age_beyond_one_cycle() -> None:
+    from agentd.agent import _brought_forward
+
+    fp = load_robot_config("jackal").footprint_obj()
+    dt = 0.025
+    seen = RobotState("r1", Pose(1.0, 2.0, 0.0), Twist(2.0, 0.0, 0.0), fp, 2.0, stamp=10.0 - 0.1)
+    # observed 100 ms ago (0.1 s age): moved on for the 75 ms beyond one control period
+    ahead = _brought_forward(seen, 10.0 - seen.stamp - dt)
+    assert ahead.pose.x == pytest.approx(1.0 + 2.0 * 0.075)
+    assert ahead.pose.y == pytest.approx(2.0)
+    # one cycle late (the default sensing, the nominal gossip): left where it was seen
+    one = dataclasses.replace(seen, stamp=10.0 - dt)
+    assert _brought_forward(one, 10.0 - one.stamp - dt) == one
+    # stale, or an age no latency explains (clocks apart): left where it was seen
+    assert _brought_forward(dataclasses.replace(seen, stale=True), 0.075).pose == seen.pose
+    assert _brought_forward(seen, 30.0) == seen
+    # turning: along the arc
+    turning = dataclasses.replace(seen, twist=Twist(1.0, 0.0, 1.0))
+    moved = _brought_forward(turning, 0.2)
+    assert moved.pose.theta == pytest.approx(0.2)
+    assert moved.pose.y > 2.0
+
+
+def test_a_robot_avoids_where_the_others_are_not_where_they_were_under_latency() -> None:
+    # noisy doorway 10, trial 21 (2 cm noise, 100 ms latency): two robots driving off side by side
+    # touched 1.55 s in, each avoiding the other's pose of 100 ms before
+    from agentd.sim.runner import RunSpec, run_trial
+
+    m, _ = run_trial(RunSpec("doorway", 10, trials=25, seed=1, sensing="noisy"), 21)
+    assert m["collisions"] == 0

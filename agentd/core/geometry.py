@@ -9,6 +9,15 @@ import numpy as np
 from agentd.core.types import Pose
 
 
+def advance_pose(
+    x: float, y: float, th: float, vx: float, vy: float, w: float, dt: float
+) -> tuple[float, float, float]:
+    """Pose (x, y, θ) moved for ``dt`` s at the body twist (vx, vy, ω) (midpoint heading)."""
+    thm = th + 0.5 * w * dt
+    c, s = math.cos(thm), math.sin(thm)
+    return x + (c * vx - s * vy) * dt, y + (s * vx + c * vy) * dt, th + w * dt
+
+
 def wrap_angle(a: float) -> float:
     """Wrap an angle (rad) to (−π, π]."""
     return math.atan2(math.sin(a), math.cos(a))

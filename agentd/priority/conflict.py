@@ -32,6 +32,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from agentd.core.geometry import advance_pose
 from agentd.core.types import RobotState
 
 #: Membership hysteresis (see the module docs): a member stays in within this distance (m) of the
@@ -115,7 +116,7 @@ class Fleet:
             v_end = tw.vx + a * age
             if tw.vx * v_end < 0.0:  # braking to a stop: it stays stopped
                 v_end = 0.0
-            x, y, th = _advance(p.x, p.y, p.theta, 0.5 * (tw.vx + v_end), tw.vy, tw.omega, age)
+            x, y, th = advance_pose(p.x, p.y, p.theta, 0.5 * (tw.vx + v_end), tw.vy, tw.omega, age)
             xy.append((x, y))
             heading.append(th)
             speed.append(max(v_end, 0.0))
@@ -147,15 +148,6 @@ class ZoneView:
 Track = tuple[float, float, float, float, float, float, float, int, float]
 
 
-def _advance(
-    x: float, y: float, th: float, vx: float, vy: float, w: float, dt: float
-) -> tuple[float, float, float]:
-    """Pose (x, y, θ) moved for ``dt`` s at the body twist (vx, vy, ω) (midpoint heading)."""
-    thm = th + 0.5 * w * dt
-    c, s = math.cos(thm), math.sin(thm)
-    return x + (c * vx - s * vy) * dt, y + (s * vx + c * vy) * dt, th + w * dt
-
-
 def smooth(
     tracks: dict[str, Track], states: list[RobotState], gain: float = SMOOTH_GAIN
 ) -> tuple[dict[str, Track], list[RobotState]]:
@@ -182,7 +174,7 @@ def smooth(
                 est = tr
             else:
                 vx, vy, w = 0.5 * (tr[4] + tw.vx), 0.5 * (tr[5] + tw.vy), 0.5 * (tr[6] + tw.omega)
-                x, y, th = _advance(tr[1], tr[2], tr[3], vx, vy, w, st.stamp - tr[0])
+                x, y, th = advance_pose(tr[1], tr[2], tr[3], vx, vy, w, st.stamp - tr[0])
                 ex, ey = p.x - x, p.y - y
                 eth = math.atan2(math.sin(p.theta - th), math.cos(p.theta - th))
                 if ex * ex + ey * ey <= SMOOTH_RESET_M**2 and abs(eth) <= SMOOTH_RESET_RAD:
