@@ -146,7 +146,7 @@ def test_the_jackal_config_limits_lateral_acceleration() -> None:
 
 def test_decide_drives_its_arcs_within_the_lateral_limit() -> None:
     # a Jackal in the open middle of the intersection, at 300 random speeds, yaw rates and goals
-    # (without the speed limit on sharp arcs, about one in six of these commands exceeds 3 m/s²)
+    # (without the speed limit on sharp arcs, 15 of the 186 that drive exceed 3 m/s²)
     w = _world("intersection")
     a_lat = JACKAL.limits.max_lateral_accel
     assert a_lat is not None
