@@ -36,6 +36,7 @@ def make(
         speed=np.zeros(m),
         max_speed=np.array(vmax, dtype=float),
         length=np.array(length, dtype=float),
+        reversing=np.zeros(m, dtype=bool),
     )
     s_arr = np.array(s, dtype=float)
     conflict = Conflict("z", tuple(order), s_arr, np.exp(-s_arr / fleet.max_speed), np.zeros(m, bool))

@@ -32,7 +32,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from agentd.core.geometry import advance_pose
+from agentd.core.geometry import advance_pose, wrap_angle
 from agentd.core.types import RobotState
 
 #: Membership hysteresis (see the module docs): a member stays in within this distance (m) of the
@@ -73,7 +73,7 @@ class Fleet:
     speed: np.ndarray  # (m,) forward speed, m/s
     max_speed: np.ndarray  # (m,)
     length: np.ndarray  # (m,) footprint length, m
-    reversing: np.ndarray | None = None  # (m,) bool: backing up faster than REVERSE_SPEED; None: none
+    reversing: np.ndarray  # (m,) bool: backing up faster than REVERSE_SPEED
 
     @classmethod
     def of(cls, states: list[RobotState]) -> Fleet:
@@ -176,7 +176,7 @@ def smooth(
                 vx, vy, w = 0.5 * (tr[4] + tw.vx), 0.5 * (tr[5] + tw.vy), 0.5 * (tr[6] + tw.omega)
                 x, y, th = advance_pose(tr[1], tr[2], tr[3], vx, vy, w, st.stamp - tr[0])
                 ex, ey = p.x - x, p.y - y
-                eth = math.atan2(math.sin(p.theta - th), math.cos(p.theta - th))
+                eth = wrap_angle(p.theta - th)
                 if ex * ex + ey * ey <= SMOOTH_RESET_M**2 and abs(eth) <= SMOOTH_RESET_RAD:
                     n = min(tr[7] + 1, 1_000_000)
                     g = max(gain, 1.0 / n)

@@ -102,7 +102,7 @@ def conflict_order(
     # has given up its turn, and re-commits behind the robots committed meanwhile. Without this, the
     # robots that saw it commit keep its old turn while one that starts watching it now does not
     # (doorway 10, trial 24: r5 backed off the jamb, r6 went through, r8 then joined: 0.957 agreement)
-    forward = view.member if fleet.reversing is None else view.member & ~fleet.reversing
+    forward = view.member & ~fleet.reversing
     committed = forward & (view.inside | (view.distance <= stop))
     if prev_committed:
         was_c = np.zeros(len(fleet.ids), dtype=bool)
