@@ -135,8 +135,9 @@ def run(
         str | None,
         typer.Option(
             "--speed-policy",
-            help="How σ limits speed: 'gated-headway' (default: the robot config's), 'headway' or "
-            "'inverse-sigma' (the paper's V_MAX/σ).",
+            help="How σ limits speed: 'by-zone-kind' (default: the robot config's; gated-headway in a "
+            "passage zone, inverse-sigma at a junction), 'gated-headway', 'headway' or 'inverse-sigma' "
+            "(the paper's V_MAX/σ), in every zone.",
         ),
     ] = None,
     sensing: Annotated[

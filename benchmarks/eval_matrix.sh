@@ -47,6 +47,7 @@ for stage in $STAGES; do
       for n in 5 10; do
         run "inverse-sigma-$sc-$n" "$sc" --robots "$n" --speed-policy inverse-sigma
         run "headway-$sc-$n" "$sc" --robots "$n" --speed-policy headway
+        run "gated-headway-$sc-$n" "$sc" --robots "$n" --speed-policy gated-headway
       done
     done
     ;;

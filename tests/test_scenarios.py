@@ -502,6 +502,7 @@ def _kind_not_in_kinds(d: dict) -> None:
         (lambda d: d["defaults"].update(time_limit=-1), "defaults.time_limit", "greater than 0"),
         (_kind_not_in_kinds, "defaults.kind", "'spot' is not one of kinds"),
         (lambda d: d["zones"][0].update(polygon=[[0, 0], [1, 1]]), "zones.0.polygon", "at least 3"),
+        (lambda d: d["zones"][0].update(kind="roundabout"), "zones.0.kind", "'passage' or 'junction'"),
         (lambda d: d.update(map="no-such-map"), "map", "neither a bundled map"),
         (lambda d: d["gap"].update(width=".5m"), "gap.width", "valid number"),
         (lambda d: d["groups"][0].update(goal_choice="other-group"), "groups.0.goal_choice", "two groups"),

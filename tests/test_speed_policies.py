@@ -11,6 +11,7 @@ re-implemented here from the formula.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -21,7 +22,16 @@ from pydantic import ValidationError
 from agentd.core.config import ConfigError, PriorityConfig, load_robot_config
 from agentd.priority.conflict import Fleet
 from agentd.priority.sigma import Conflict
-from agentd.priority.speed import SPEED_POLICIES, get_speed_policy, headway, inverse_sigma, speed_policy
+from agentd.priority.speed import (
+    SPEED_POLICIES,
+    ZONE_KIND_POLICY,
+    by_zone_kind,
+    gated_headway,
+    get_speed_policy,
+    headway,
+    inverse_sigma,
+    speed_policy,
+)
 
 
 def make(
@@ -160,6 +170,35 @@ def test_headway_slows_only_as_much_as_needed(c: tuple[Conflict, Fleet, float]) 
         cap = headway(conflict, fleet, i, h_s)
         expected = float(conflict.progress[i]) / doc[i]
         assert cap == pytest.approx(expected, rel=1e-9)
+
+
+# --------------------------------------------------------------------------- by-zone-kind
+
+
+def test_by_zone_kind_gates_in_a_passage_and_slows_by_sigma_at_a_junction() -> None:
+    # r1 second in turn, 1.2 m short of a zone it has not entered, r0 a metre ahead and not yet through:
+    # gated-headway holds r1 at the stop line (cap well below V_MAX/2), inverse-sigma lets it roll at
+    # V_MAX/2, and by-zone-kind does the one or the other by the zone's kind
+    conflict, fleet = make([0, 1], s=[1.0, 2.0], vmax=[2.0, 2.0])
+    conflict = replace(conflict, distance=np.array([0.0, 1.2]))
+    gated = gated_headway(conflict, fleet, 1, 0.3)
+    assert gated == pytest.approx(math.sqrt(2.0 * 1.0 * (1.2 - 0.15)))
+    assert gated != pytest.approx(1.0)
+    passage = replace(conflict, kind="passage")
+    junction = replace(conflict, kind="junction")
+    assert by_zone_kind(passage, fleet, 1, 0.3) == gated
+    assert by_zone_kind(junction, fleet, 1, 0.3) == inverse_sigma(junction, fleet, 1, 0.3) == 1.0
+    # a kind the table does not name is treated like a passage
+    assert by_zone_kind(replace(conflict, kind="roundabout"), fleet, 1, 0.3) == gated
+    assert get_speed_policy("by-zone-kind") is by_zone_kind
+    assert set(ZONE_KIND_POLICY.values()) <= set(SPEED_POLICIES)
+
+
+def test_bundled_zone_kinds() -> None:
+    from agentd.sim.scenario import load_scenario
+
+    kinds = {name: {z.kind for z in load_scenario(name).zones} for name in ("doorway", "intersection")}
+    assert kinds == {"doorway": {"passage"}, "intersection": {"junction"}}
 
 
 # --------------------------------------------------------------------------- registry and config

@@ -103,13 +103,16 @@ def rect(xmin: float, ymin: float, xmax: float, ymax: float) -> list[float]:
     return [xmin, ymin, xmax, ymax]
 
 
-def square_zone(name: str, half: float) -> dict[str, Any]:
+def square_zone(name: str, half: float, kind: str = "passage") -> dict[str, Any]:
     """A conflict zone: the axis-aligned square [−half, half]² (m)."""
-    return {"name": name, "polygon": [[-half, -half], [half, -half], [half, half], [-half, half]]}
+    poly = [[-half, -half], [half, -half], [half, half], [-half, half]]
+    return {"name": name, "polygon": poly, "kind": kind}
 
 
 def rect_zone(name: str, xmin: float, ymin: float, xmax: float, ymax: float) -> dict[str, Any]:
-    return {"name": name, "polygon": [[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]]}
+    """A passage zone: the axis-aligned rectangle (m)."""
+    poly = [[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]]
+    return {"name": name, "polygon": poly, "kind": "passage"}
 
 
 def mirror_x(points: list[Point]) -> list[Point]:
@@ -212,7 +215,7 @@ def intersection_scenario() -> dict[str, Any]:
     return {
         "description": "SocialGym intersection: a plus of 4 m wide corridors 16 m across; two flows, "
         "bottom → top and left → right, cross in the central 4 × 4 m square.",
-        "zones": [square_zone("junction", 2.0)],
+        "zones": [square_zone("junction", 2.0, "junction")],
         "narrowest_passage": 4.0,
         "kinds": ["jackal", "spot", "f110"],
         "defaults": {"kind": "jackal", "robots": 4, "time_limit": 75.0, "success_radius": 0.5},
@@ -243,7 +246,7 @@ def intersection_4way_scenario() -> dict[str, Any]:
     return {
         "description": "The SocialGym intersection with robots on every arm, each bound for the end of a "
         "random other arm.",
-        "zones": [square_zone("junction", 2.0)],
+        "zones": [square_zone("junction", 2.0, "junction")],
         "narrowest_passage": 4.0,
         "kinds": ["jackal", "spot", "f110"],
         "defaults": {"kind": "jackal", "robots": 4, "time_limit": 75.0, "success_radius": 0.5},
@@ -340,7 +343,7 @@ def intersection_lab_scenario() -> dict[str, Any]:
         "description": "The paper's lab intersection: four 1.6 m wide arms 3 m long around a 1.6 m square; "
         "one robot per arm 2.5 m from the centre facing it (in the right-hand lane), each bound for the end "
         "of a random other arm (parked in the other lane, so an arriving robot can pass a waiting one).",
-        "zones": [square_zone("junction", 1.0)],
+        "zones": [square_zone("junction", 1.0, "junction")],
         "narrowest_passage": 2 * LAB_ARM,
         "kinds": ["f110", "jackal"],
         "defaults": {"kind": "f110", "robots": 4, "time_limit": 75.0, "success_radius": 0.5},

@@ -173,7 +173,9 @@ class PlannerConfig(_Strict):
 
 class PriorityConfig(_Strict):
     speed_policy: str = Field(
-        "gated-headway", description="how σ limits speed: gated-headway, headway or inverse-sigma"
+        "by-zone-kind",
+        description="how σ limits speed: by-zone-kind (gated-headway in passages, inverse-sigma at "
+        "junctions), gated-headway, headway or inverse-sigma",
     )
     headway_s: float = Field(0.3, ge=0, le=30, description="extra time headway between turns (s)")
     detect_dist: float = Field(3.0, gt=0, le=50, description="join a conflict this close to its zone (m)")

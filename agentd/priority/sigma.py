@@ -45,6 +45,7 @@ class Conflict:
     committed: np.ndarray  # (m,) bool for the whole fleet
     distance: np.ndarray | None = None  # (m,) distance to the zone (0 inside), m
     tied: frozenset[frozenset[str]] = frozenset()  # members whose bids count as equal
+    kind: str = "passage"  # the zone's kind ("passage", "junction", ...): speed policies may differ
 
 
 def valuations(progress: np.ndarray, max_speed: np.ndarray) -> np.ndarray:
@@ -129,7 +130,9 @@ def conflict_order(
         ranked, groups = rank(group, view.distance / v, fleet, prev_tied)
         order += ranked
         tied += groups
-    return Conflict(zone.name, tuple(order), s, zeta, committed, view.distance, frozenset(tied))
+    return Conflict(
+        zone.name, tuple(order), s, zeta, committed, view.distance, frozenset(tied), zone.kind
+    )
 
 
 def _oncoming_to_flow(waiting: np.ndarray, order: list[int], fleet: Fleet) -> np.ndarray:

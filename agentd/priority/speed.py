@@ -21,6 +21,10 @@ name; the robot config's ``priority.speed_policy`` (or ``agentd run --speed-poli
   ahead of it in σ lets it in: a robot going the same way once it is a body length plus
   ``GATE_GAP`` ahead, a crossing one once it has passed the conflict point, an oncoming one once it
   has left the conflict set. The queue waits outside the zone, where it does not block the way in.
+* ``by-zone-kind`` — the default: each zone by its kind (``ZONE_KIND_POLICY``). ``gated-headway``
+  in a passage (a door, a corridor), where the flows queue for one gap and a robot let in early
+  only blocks the way; ``inverse-sigma`` at a junction, where crossing flows slow down early and
+  weave through each other instead of stopping at a line.
 """
 
 from __future__ import annotations
@@ -50,6 +54,10 @@ def speed_policy(name: str) -> Callable[[SpeedPolicy], SpeedPolicy]:
         return fn
 
     return register
+
+
+#: What ``by-zone-kind`` does in each kind of zone; ``gated-headway`` in a zone of any other kind.
+ZONE_KIND_POLICY: dict[str, str] = {"passage": "gated-headway", "junction": "inverse-sigma"}
 
 
 def get_speed_policy(name: str) -> SpeedPolicy:
@@ -139,3 +147,10 @@ def _gate_open(conflict: Conflict, fleet: Fleet, pred: int, me: int) -> bool:
         gap = 0.5 * (float(fleet.length[pred]) + float(fleet.length[me])) + GATE_GAP
         return float(s[me] - s[pred]) >= gap
     return False
+
+
+@speed_policy("by-zone-kind")
+def by_zone_kind(conflict: Conflict, fleet: Fleet, me: int, headway_s: float) -> float:
+    """The policy ``ZONE_KIND_POLICY`` names for this conflict's zone kind."""
+    name = ZONE_KIND_POLICY.get(conflict.kind, "gated-headway")
+    return SPEED_POLICIES[name](conflict, fleet, me, headway_s)

@@ -126,10 +126,15 @@ class RegionSpec(_Strict):
 
 
 class ZoneSpec(_Strict):
-    """A conflict zone: a simple polygon (≥ 3 vertices, m, map frame)."""
+    """A conflict zone: a simple polygon (≥ 3 vertices, m, map frame), and what kind of place it is."""
 
     name: str = Field(min_length=1)
     polygon: list[tuple[float, float]] = Field(min_length=3)
+    kind: Literal["passage", "junction"] = Field(
+        "passage",
+        description="passage: flows go through it one way or the other (a door, a corridor); "
+        "junction: flows cross in it. The by-zone-kind speed policy treats them differently",
+    )
 
 
 class GapSpec(_Strict):
@@ -255,7 +260,8 @@ class Scenario:
         path: the scenario file.
         spec: the validated file contents.
         vectormap_path: the map's ``.vectormap.txt`` (its ``.navigation.json`` lies beside it).
-        zones: conflict zones (polygons in m, map frame), ``kind`` ``"scenario"``.
+        zones: conflict zones (polygons in m, map frame), ``kind`` as the file says (``"passage"``
+            unless told ``"junction"``).
         gap_line: ``(2, 2)`` endpoints (m) of the gap line, or ``None``.
         gap_width: gap width z (m), or ``None``.
     """
@@ -439,7 +445,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     vm = _resolve_map(spec.map, path)
     try:
         zones = tuple(
-            ConflictZone(z.name, np.asarray(z.polygon, dtype=float), "scenario") for z in spec.zones
+            ConflictZone(z.name, np.asarray(z.polygon, dtype=float), z.kind) for z in spec.zones
         )
     except ValueError as exc:
         raise ScenarioError(f"{path}: zones: {exc}") from None

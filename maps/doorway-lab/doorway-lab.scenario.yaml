@@ -10,6 +10,7 @@ zones:
   - [0.8, -0.8]
   - [0.8, 0.8]
   - [-0.8, 0.8]
+  kind: passage
 gap:
   width: 0.5
   line:

@@ -10,6 +10,7 @@ zones:
   - [2.0, -1.0]
   - [2.0, 1.0]
   - [-2.0, 1.0]
+  kind: passage
 gap:
   width: 1.0
   line:

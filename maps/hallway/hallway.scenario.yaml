@@ -10,6 +10,7 @@ zones:
   - [5.0, -0.5]
   - [5.0, 0.5]
   - [-5.0, 0.5]
+  kind: passage
 gap:
   width: 1.0
   line:

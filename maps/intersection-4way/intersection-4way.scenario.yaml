@@ -9,6 +9,7 @@ zones:
   - [2.0, -2.0]
   - [2.0, 2.0]
   - [-2.0, 2.0]
+  kind: junction
 narrowest_passage: 4.0
 kinds: [jackal, spot, f110]
 defaults: {kind: jackal, robots: 4, time_limit: 75.0, success_radius: 0.5}

@@ -11,6 +11,7 @@ zones:
   - [1.0, -1.0]
   - [1.0, 1.0]
   - [-1.0, 1.0]
+  kind: junction
 narrowest_passage: 1.6
 kinds: [f110, jackal]
 defaults: {kind: f110, robots: 4, time_limit: 75.0, success_radius: 0.5}
