@@ -117,11 +117,15 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     own_pub = _own_as_seen(published, obs)
     tracks, states = smooth(prev.tracks, [own_pub, *obs.others])
     # zones on the path ahead, tracked from well before joining them so that the committed order
-    # is known on arrival; and every zone this robot is near, since the others judge it by its pose
+    # is known on arrival; and every zone this robot is near, since the others judge it by its pose.
+    # "Near" reaches as far as the path ahead does: a robot that has passed a zone and turns about
+    # near its goal, a few metres on, faces the zone again and rejoins its conflict; had it stopped
+    # following the zone, it would rank the committed robots afresh and could disagree with those
+    # that saw them commit (intersection 10, inverse-sigma: four trials, agreement down to 0.92)
     world = obs.world
     zones = _zones_on_path(obs, memory, pcfg.detect_dist + TRACK_MARGIN, 1.0)
     own_xy = np.array([(own_pub.pose.x, own_pub.pose.y)], dtype=float)
-    near_me = np.flatnonzero(boxes_near(world.zone_boxes, own_xy, pcfg.detect_dist + EXIT_DIST))
+    near_me = np.flatnonzero(boxes_near(world.zone_boxes, own_xy, pcfg.detect_dist + TRACK_MARGIN))
     tracked = {world.zone_first[i] for i in zones}
     zones += [int(i) for i in near_me if world.zone_first[i] not in tracked]
     if not zones:
