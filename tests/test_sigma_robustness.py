@@ -277,3 +277,23 @@ def test_a_robot_that_backs_off_in_the_door_gives_up_its_turn_for_every_observer
     m, _ = run_trial(RunSpec("doorway", 10, trials=25, seed=1), 24)
     assert m["success"] == 1.0
     assert m["sigma_agreement"] == 1.0
+
+
+def test_a_robot_that_turns_back_towards_a_zone_it_passed_knows_the_committed_order() -> None:
+    """intersection 10, trial 16 (by-zone-kind: inverse-sigma at the junction): r7 crossed early,
+    drove 3.2 m past the zone's edge and, turning about near its goal, faced the junction again and
+    rejoined its conflict. It had stopped following the zone beyond detect_dist + EXIT_DIST, so it
+    ranked the committed robots afresh (r3 before r1 by progress), while those that had watched saw
+    r1 commit first and r3 back off and re-commit behind it: agreement 0.922. A robot now follows
+    every zone within its path-ahead reach, whether the zone is on its path or not."""
+    from agentd.sim.runner import RunSpec, run_trial
+
+    m, rec = run_trial(RunSpec("intersection", 10, trials=25, seed=1), 16, keep_record=True)
+    assert m["success"] == 1.0
+    assert m["sigma_agreement"] == 1.0
+    # the case is exercised: r7 holds a σ view of the junction again after crossing it
+    r7 = rec.robot_ids.index("r7")
+    held = [t for t, views in enumerate(rec.sigma_views) if "junction" in views[r7]]
+    gaps = np.flatnonzero(np.diff(held) > 1)
+    assert gaps.size >= 1, "r7 never left and rejoined the junction's conflict"
+    assert held[gaps[0] + 1] * 0.025 == pytest.approx(10.85, abs=0.5)
