@@ -31,6 +31,7 @@ import numpy as np
 
 from agentd.priority.auction import allocate
 from agentd.priority.conflict import EXIT_INSIDE, Fleet, progress_to_point, zone_view
+from agentd.world.zones import PASSAGE
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,7 +46,7 @@ class Conflict:
     committed: np.ndarray  # (m,) bool for the whole fleet
     distance: np.ndarray | None = None  # (m,) distance to the zone (0 inside), m
     tied: frozenset[frozenset[str]] = frozenset()  # members whose bids count as equal
-    kind: str = "passage"  # the zone's kind ("passage", "junction", ...): speed policies may differ
+    kind: str = PASSAGE  # the zone's kind ("passage", "junction", ...): speed policies may differ
 
 
 def valuations(progress: np.ndarray, max_speed: np.ndarray) -> np.ndarray:

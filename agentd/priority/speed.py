@@ -34,6 +34,7 @@ from collections.abc import Callable
 
 from agentd.priority.conflict import Fleet
 from agentd.priority.sigma import Conflict
+from agentd.world.zones import JUNCTION, PASSAGE
 
 SpeedPolicy = Callable[[Conflict, Fleet, int, float], float]
 
@@ -57,7 +58,7 @@ def speed_policy(name: str) -> Callable[[SpeedPolicy], SpeedPolicy]:
 
 
 #: What ``by-zone-kind`` does in each kind of zone; ``gated-headway`` in a zone of any other kind.
-ZONE_KIND_POLICY: dict[str, str] = {"passage": "gated-headway", "junction": "inverse-sigma"}
+ZONE_KIND_POLICY: dict[str, str] = {PASSAGE: "gated-headway", JUNCTION: "inverse-sigma"}
 
 
 def get_speed_policy(name: str) -> SpeedPolicy:
