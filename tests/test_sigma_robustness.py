@@ -296,4 +296,4 @@ def test_a_robot_that_turns_back_towards_a_zone_it_passed_knows_the_committed_or
     held = [t for t, views in enumerate(rec.sigma_views) if "junction" in views[r7]]
     gaps = np.flatnonzero(np.diff(held) > 1)
     assert gaps.size >= 1, "r7 never left and rejoined the junction's conflict"
-    assert held[gaps[0] + 1] * 0.025 == pytest.approx(10.85, abs=0.5)
+    assert held[gaps[0] + 1] * rec.dt == pytest.approx(10.85, abs=0.5)

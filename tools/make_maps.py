@@ -105,14 +105,15 @@ def rect(xmin: float, ymin: float, xmax: float, ymax: float) -> list[float]:
 
 def square_zone(name: str, half: float, kind: str = "passage") -> dict[str, Any]:
     """A conflict zone: the axis-aligned square [−half, half]² (m)."""
-    poly = [[-half, -half], [half, -half], [half, half], [-half, half]]
-    return {"name": name, "polygon": poly, "kind": kind}
+    return rect_zone(name, -half, -half, half, half, kind)
 
 
-def rect_zone(name: str, xmin: float, ymin: float, xmax: float, ymax: float) -> dict[str, Any]:
-    """A passage zone: the axis-aligned rectangle (m)."""
+def rect_zone(
+    name: str, xmin: float, ymin: float, xmax: float, ymax: float, kind: str = "passage"
+) -> dict[str, Any]:
+    """A conflict zone: the axis-aligned rectangle (m), ``passage`` or ``junction``."""
     poly = [[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]]
-    return {"name": name, "polygon": poly, "kind": "passage"}
+    return {"name": name, "polygon": poly, "kind": kind}
 
 
 def mirror_x(points: list[Point]) -> list[Point]:

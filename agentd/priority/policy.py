@@ -123,9 +123,10 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     # following the zone, it would rank the committed robots afresh and could disagree with those
     # that saw them commit (intersection 10, inverse-sigma: four trials, agreement down to 0.92)
     world = obs.world
-    zones = _zones_on_path(obs, memory, pcfg.detect_dist + TRACK_MARGIN, 1.0)
+    reach = pcfg.detect_dist + TRACK_MARGIN
+    zones = _zones_on_path(obs, memory, reach, 1.0)
     own_xy = np.array([(own_pub.pose.x, own_pub.pose.y)], dtype=float)
-    near_me = np.flatnonzero(boxes_near(world.zone_boxes, own_xy, pcfg.detect_dist + TRACK_MARGIN))
+    near_me = np.flatnonzero(boxes_near(world.zone_boxes, own_xy, reach))
     tracked = {world.zone_first[i] for i in zones}
     zones += [int(i) for i in near_me if world.zone_first[i] not in tracked]
     if not zones:
