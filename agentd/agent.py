@@ -15,7 +15,9 @@ One cycle:
 4. bottom level: constant-curvature arc rollouts against walls and other robots, scored by the
    named critics, the best within the dynamic window; the 1-D time-optimal speed controller under
    the (σ-constrained) speed limit; halt when no arc is free. The exceptions (make way, turn in
-   place, detour, back off) are the recovery manoeuvres of :mod:`agentd.recovery`.
+   place, detour, back off) are the recovery manoeuvres of :mod:`agentd.recovery`; a robot the
+   top level tells to stand aside (:mod:`agentd.priority.aside`) drives to its holding spot
+   instead of the carrot and waits there facing the mouth.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from agentd.planner.critics import score
 from agentd.planner.obstacles import WallCloud, robots_points
 from agentd.planner.speed import stopping_distance, time_optimal_speed
 from agentd.planner.window import lateral_speed_limit, lateral_window, yaw_window
+from agentd.priority.aside import HOLD_TOL
 from agentd.priority.conflict import EXIT_DIST, EXIT_HEADING, MAX_PREDICT_S, Fleet, zone_view
 from agentd.priority.policy import snupi_priority
 from agentd.recovery import (
@@ -46,6 +49,7 @@ from agentd.recovery import (
     end_back_off_early,
     make_way,
     rotate_command,
+    rotation_free,
     turn_in_place,
 )
 
@@ -255,6 +259,12 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     # 3. top level: speed cap from the priority policy
     cap, prio = PLANNERS[spec.planner](obs, memory)
     memory = replace(memory, priority=prio)
+    hold = getattr(prio, "hold", None)
+    rejoin = getattr(prio, "rejoin", None)
+    if hold is not None:  # standing aside for an oncoming flow (agentd.priority.aside): go to the spot
+        target_map = np.array(hold.spot)
+    elif rejoin is not None:  # its wait over: back to the lane first, then on along the plan
+        target_map = np.array(rejoin[:2])
 
     # 4. bottom level
     th = own.pose.theta
@@ -271,6 +281,13 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     pts = to_body(now_map, own.pose.x, own.pose.y, th) if len(now_map) else np.zeros((0, 2))
     pred = to_body(pred_map, own.pose.x, own.pose.y, th) if len(pred_map) else np.zeros((0, 2))
     near = Near.of(pts, pred)
+    if hold is not None and math.hypot(target_map[0] - pos[0], target_map[1] - pos[1]) <= HOLD_TOL:
+        # there: face the lane (staying in the conflict set, ready for its turn), where it is free
+        lane = hold.lane
+        face = wrap_angle(math.atan2(lane[1] - pos[1], lane[0] - pos[0]) - th)
+        if abs(face) > HOLD_FACE_TOL and abs(own.twist.vx) <= 0.05 and rotation_free(near.pts, spec):
+            return rotate_command(obs, face), replace(memory, status="stand-aside")
+        return _stop_command(obs), replace(memory, status="stand-aside")
 
     step = make_way(obs, memory, near, cap, v)
     if step is not None:
@@ -340,6 +357,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
 
 
 SHORTCUT_LEN = 3.0  # m: a new plan's vertices this close (along it) to its start may be skipped
+HOLD_FACE_TOL = math.radians(15.0)  # rad: standing aside, a robot turns to face the mouth to this
 TURN_CREEP = 0.3  # m/s: a robot may always go this fast while its yaw rate catches up with an arc
 
 

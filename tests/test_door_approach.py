@@ -14,7 +14,7 @@ import numpy as np
 from agentd.agent import Memory, Observation, RobotSpec, decide
 from agentd.core.config import load_robot_config
 from agentd.core.types import Pose, RobotState, Twist
-from agentd.planner.carrot import _segment_clear, carrot, visible_carrot
+from agentd.planner.carrot import carrot, segment_clear, visible_carrot
 from agentd.recovery import reverse_curvature
 from agentd.sim.collision import robot_wall_contacts
 from agentd.sim.kinematics import KinematicState, step
@@ -29,9 +29,9 @@ def test_visible_carrot_is_pulled_back_behind_a_corner() -> None:
     walls = np.array([[1.0 + 0.05 * i, 1.0] for i in range(40)] + [[1.0, 1.0 - 0.05 * i] for i in range(40)])
     p = np.array([0.0, 0.3])
     target, seg = carrot(path, p, 2.5, 0)
-    assert not _segment_clear(p, target, walls, 0.35)  # the straight shot cuts the corner
+    assert not segment_clear(p, target, walls, 0.35)  # the straight shot cuts the corner
     vis = visible_carrot(path, p, target, seg, walls, 0.35)
-    assert _segment_clear(p, vis, walls, 0.35)
+    assert segment_clear(p, vis, walls, 0.35)
     assert vis[0] < target[0]  # pulled back along the path, toward the corner
     # with nothing in the way the carrot is unchanged
     assert np.array_equal(visible_carrot(path, p, target, seg, np.zeros((0, 2)), 0.35), target)

@@ -62,7 +62,7 @@ def carrot(
     return a + min(max(t, 0.0), 1.0) * d, seg
 
 
-def _segment_clear(a: np.ndarray, b: np.ndarray, pts: np.ndarray, half_width: float) -> bool:
+def segment_clear(a: np.ndarray, b: np.ndarray, pts: np.ndarray, half_width: float) -> bool:
     """True if no point lies within ``half_width`` of the segment a–b."""
     if pts.size == 0:
         return True
@@ -92,7 +92,7 @@ def visible_carrot(
     points every ``step`` m from the robot's projection on the path until the path first leaves the
     circle through ``target`` (where :func:`carrot` put it); the farthest one with a free corridor is
     chosen. If none is free (the robot is already beside a wall), ``target`` is returned unchanged."""
-    if walls.size == 0 or _segment_clear(p, target, walls, half_width):
+    if walls.size == 0 or segment_clear(p, target, walls, half_width):
         return target
     seg, proj, _ = closest_segment(path, p, from_segment)
     verts = np.vstack((proj[None, :], path[seg + 1 :]))
@@ -108,7 +108,7 @@ def visible_carrot(
             continue
         break
     for q in reversed(cands):
-        if _segment_clear(p, q, walls, half_width):
+        if segment_clear(p, q, walls, half_width):
             return q
     return target
 
@@ -138,7 +138,7 @@ def shortcut_start(
             break
         a, b = path[0], path[k]
         reach = 0.5 * float(np.hypot(*(b - a))) + half_width
-        if _segment_clear(a, b, walls_near(0.5 * (a + b), reach), half_width):
+        if segment_clear(a, b, walls_near(0.5 * (a + b), reach), half_width):
             best = k
     if best == 1:
         return path

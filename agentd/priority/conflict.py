@@ -224,6 +224,13 @@ def _inside_and_nearest(zone, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     return inside, np.column_stack((qx[rows, k], qy[rows, k])), dk
 
 
+def inside_zone(zone, xy: np.ndarray) -> np.ndarray:
+    """(k,) bool: which of the points ``xy`` (k, 2) lie in the zone polygon (boundary inclusive)."""
+    if len(xy) == 0:
+        return np.zeros(0, dtype=bool)
+    return _inside_and_nearest(zone, np.asarray(xy, dtype=float).reshape(-1, 2))[0]
+
+
 def zone_view(
     zone, fleet: Fleet, detect_dist: float, heading_tol: float, was_member: np.ndarray | None = None
 ) -> ZoneView:

@@ -11,6 +11,7 @@ views that the simulator records for ``sigma_agreement``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
@@ -18,9 +19,23 @@ import numpy as np
 
 from agentd.core.geometry import boxes_near
 from agentd.core.types import RobotState
+from agentd.planner.carrot import segment_clear
+from agentd.priority.aside import (
+    HOLD_CLEAR,
+    HOLD_REACH,
+    HOLD_SPEED,
+    HOLD_TAKEN,
+    HOLD_TOL,
+    REJOIN_S,
+    Hold,
+    choose_spot,
+    entry_of,
+    oncoming_ahead,
+    spots,
+)
 from agentd.priority.conflict import EXIT_DIST, MAX_PREDICT_S, Fleet, Track, smooth
-from agentd.priority.sigma import conflict_order
-from agentd.priority.speed import get_speed_policy
+from agentd.priority.sigma import Conflict, conflict_order
+from agentd.priority.speed import get_speed_policy, zone_policy
 
 if TYPE_CHECKING:
     from agentd.agent import Memory, Observation
@@ -39,7 +54,9 @@ class PriorityMemory:
     ``tied``: zone → last cycle's tie groups (robots whose bids count as equal, with hysteresis);
     ``tracks``: robot id → its filtered pose (see ``agentd.priority.conflict.smooth``);
     ``published``: the robot's own states as it published them over the last ``MAX_PREDICT_S``
-    (see :func:`_own_as_seen`)."""
+    (see :func:`_own_as_seen`); ``hold``: where it stands aside for an oncoming flow, if it does
+    (see ``agentd.priority.aside``); ``rejoin``: the point (x, y m) on the lane it heads for
+    after standing aside, and until when (s)."""
 
     last_own: RobotState | None = None
     published: tuple[RobotState, ...] = ()  # own states as published (stamped), oldest first
@@ -50,6 +67,8 @@ class PriorityMemory:
     members: dict[str, frozenset[str]] = field(default_factory=dict)
     tied: dict[str, frozenset[frozenset[str]]] = field(default_factory=dict)
     tracks: dict[str, Track] = field(default_factory=dict)
+    hold: Hold | None = None
+    rejoin: tuple[float, float, float] | None = None
 
 
 def _path_ahead(obs: Observation, memory: Memory, length: float, step: float = 0.5) -> np.ndarray:
@@ -137,7 +156,8 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     fleet = Fleet.at(states, t_ref, accel=[tracks[st.robot_id][8] for st in states])
     policy = get_speed_policy(pcfg.speed_policy)
     tol = math.radians(pcfg.heading_tol_deg)
-    cap = math.inf
+    caps: dict[str, float] = {}
+    found: dict[str, tuple[object, Conflict]] = {}
     views: dict[str, tuple[str, ...]] = {}
     sigma: dict[str, int] = {}
     committed: dict[str, tuple[str, ...]] = {}
@@ -156,6 +176,7 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
         )
         if conflict is None:
             continue
+        found[z.name] = (z, conflict)
         committed[z.name] = tuple(fleet.ids[i] for i in conflict.order if conflict.committed[i])
         members[z.name] = frozenset(fleet.ids[i] for i in conflict.order)
         if conflict.tied:
@@ -165,7 +186,16 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
         views[z.name] = tuple(fleet.ids[i] for i in conflict.order)
         sigma[z.name] = conflict.order.index(0) + 1
         if len(conflict.order) >= 2:
-            cap = min(cap, policy(conflict, fleet, 0, pcfg.headway_s))
+            caps[z.name] = policy(conflict, fleet, 0, pcfg.headway_s)
+    hold, rejoin = None, None
+    if memory.plan is not None and not memory.arrived:
+        hold = _stand_aside(obs, memory, prev.hold, fleet, found, pcfg.speed_policy, reach)
+        rejoin = _rejoin(obs, prev, hold)
+    if hold is not None:
+        caps[hold.zone] = HOLD_SPEED  # moving aside (or waiting there) instead of to the stop line
+    cap = min(caps.values(), default=math.inf)
+    if rejoin is not None:  # slowly back to the lane, to turn into it there (it is one lane wide)
+        cap = min(cap, HOLD_SPEED)
     return cap, PriorityMemory(
         last_own=obs.own,
         published=published,
@@ -176,4 +206,92 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
         members=members,
         tied=tied,
         tracks=tracks,
+        hold=hold,
+        rejoin=rejoin,
     )
+
+
+def _rejoin(obs: Observation, prev: PriorityMemory, hold: Hold | None) -> tuple[float, float, float] | None:
+    """The lane point this robot heads for now that its wait beside a mouth has ended, if any: set
+    when the wait ends, kept for ``REJOIN_S`` until the robot is there (or another robot is)."""
+    if hold is not None:
+        return None
+    if prev.hold is not None:
+        x, y = prev.hold.lane
+        return x, y, obs.t + REJOIN_S
+    if prev.rejoin is None or obs.t >= prev.rejoin[2]:
+        return None
+    x, y, _ = prev.rejoin
+    own = obs.own.pose
+    if math.hypot(x - own.x, y - own.y) <= HOLD_TOL:
+        return None
+    if any(math.hypot(x - o.pose.x, y - o.pose.y) < HOLD_TAKEN for o in obs.others):
+        return None
+    return prev.rejoin
+
+
+def _stand_aside(
+    obs: Observation,
+    memory: Memory,
+    prev: Hold | None,
+    fleet: Fleet,
+    found: dict[str, tuple[object, Conflict]],
+    policy_name: str,
+    reach: float,
+) -> Hold | None:
+    """Where this robot (fleet index 0) stands aside for an oncoming flow, or None.
+
+    It keeps standing aside (at the same spot, unless another robot took it) while a robot of the
+    zone's conflict set still comes toward it through the zone, and starts to when, at most
+    ``HOLD_REACH`` from a gated passage, it waits its turn behind such a robot. A robot that cannot
+    turn in place (a car) cannot reach a spot beside the mouth and keeps to the stop line."""
+    if not obs.spec.can_turn_in_place:
+        return None
+    here = np.array([obs.own.pose.x, obs.own.pose.y])
+    others = np.array([(o.pose.x, o.pose.y) for o in obs.others], dtype=float).reshape(-1, 2)
+    hw = obs.spec.footprint.half_width
+    side = hw + max((o.footprint.half_width for o in obs.others), default=hw) + HOLD_CLEAR
+    room = obs.spec.footprint.radius + obs.spec.config.planner.obstacle_margin
+    cloud = obs.world.cloud
+
+    def free(entry: np.ndarray) -> Callable[[np.ndarray], bool]:
+        # room for the robot at the spot, and a way there from the mouth on this side of the walls
+        def ok(p: np.ndarray) -> bool:
+            if len(cloud.near(float(p[0]), float(p[1]), room)) > 0:
+                return False
+            mid, half = 0.5 * (entry + p), 0.5 * float(np.hypot(*(p - entry)))
+            return segment_clear(entry, p, cloud.near(float(mid[0]), float(mid[1]), half + hw), hw)
+
+        return ok
+
+    if prev is not None:
+        zone_conflict = found.get(prev.zone)
+        if zone_conflict is None or not oncoming_ahead(zone_conflict[1], fleet, 0, prev.inward):
+            return None
+        spot = np.array(prev.spot)
+        if others.size and float(np.min(np.hypot(*(others - spot).T))) < HOLD_TAKEN:
+            entry = np.array(prev.entry)
+            new = choose_spot(spots(entry, prev.inward, side), here, others, free(entry))
+            if new is None:
+                return prev
+            return Hold(prev.zone, prev.entry, prev.inward, (float(new[0]), float(new[1])))
+        return prev
+    way = _path_ahead(obs, memory, reach)
+    for name, (zone, conflict) in found.items():
+        if zone_policy(policy_name, conflict.kind) != "gated-headway":
+            continue
+        if 0 not in conflict.order or conflict.order[0] == 0 or conflict.distance is None:
+            continue
+        if float(conflict.distance[0]) > HOLD_REACH:
+            continue
+        entry = entry_of(zone, way, here, obs.own.pose.theta)
+        if entry is None:
+            continue
+        point, inward = entry
+        if not oncoming_ahead(conflict, fleet, 0, inward):
+            continue
+        spot = choose_spot(spots(point, inward, side), here, others, free(point))
+        if spot is None:
+            continue
+        return Hold(name, (float(point[0]), float(point[1])), inward, (float(spot[0]), float(spot[1])))
+    return None

@@ -21,6 +21,9 @@ name; the robot config's ``priority.speed_policy`` (or ``agentd run --speed-poli
   ahead of it in σ lets it in: a robot going the same way once it is a body length plus
   ``GATE_GAP`` ahead, a crossing one once it has passed the conflict point, an oncoming one once it
   has left the conflict set. The queue waits outside the zone, where it does not block the way in.
+  A robot ahead in σ that comes toward it through the zone closes the one lane, whoever the
+  predecessor is, and stops a robot already inside (robots committed from both ends at once); one
+  waiting for such a robot stands aside out of its way (``agentd.priority.aside``).
 * ``by-zone-kind`` — the default: each zone by its kind (``ZONE_KIND_POLICY``). ``gated-headway``
   in a passage (a door, a corridor), where the flows queue for one gap and a robot let in early
   only blocks the way; ``inverse-sigma`` at a junction, where crossing flows slow down early and
@@ -32,6 +35,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from agentd.priority.aside import oncoming_ahead
 from agentd.priority.conflict import Fleet
 from agentd.priority.sigma import Conflict
 from agentd.world.zones import JUNCTION, PASSAGE
@@ -111,11 +115,14 @@ def gated_headway(conflict: Conflict, fleet: Fleet, me: int, headway_s: float) -
         return cap
     pred = conflict.order[q - 1]
     d = float(conflict.distance[me])
+    # a robot ahead in σ coming the other way closes the one lane to me, not just my predecessor
+    # (robots committed at once from both ends, or a predecessor following that robot)
+    against = oncoming_ahead(conflict, fleet, me, float(fleet.heading[me]))
     if d <= 0.0:
-        return cap  # already inside: committed
-    if _gate_open(conflict, fleet, pred, me):
+        return 0.0 if against else cap  # already inside: committed, unless it would meet one head-on
+    if not against and _gate_open(conflict, fleet, pred, me):
         return cap
-    oncoming = math.cos(float(fleet.heading[pred]) - float(fleet.heading[me])) < -FOLLOW_COS
+    oncoming = against or math.cos(float(fleet.heading[pred]) - float(fleet.heading[me])) < -FOLLOW_COS
     margin = GATE_MARGIN_ONCOMING if oncoming else GATE_MARGIN
     margin += min(_queue_slot(conflict, fleet, q) * (float(fleet.length[me]) + QUEUE_GAP), QUEUE_DEPTH)
     return min(cap, math.sqrt(2.0 * GATE_DECEL * max(d - margin, 0.0)))
@@ -150,8 +157,14 @@ def _gate_open(conflict: Conflict, fleet: Fleet, pred: int, me: int) -> bool:
     return False
 
 
+def zone_policy(name: str, kind: str) -> str:
+    """The policy that speed policy ``name`` applies in a zone of ``kind``."""
+    if name == "by-zone-kind":
+        return ZONE_KIND_POLICY.get(kind, "gated-headway")
+    return name
+
+
 @speed_policy("by-zone-kind")
 def by_zone_kind(conflict: Conflict, fleet: Fleet, me: int, headway_s: float) -> float:
     """The policy ``ZONE_KIND_POLICY`` names for this conflict's zone kind."""
-    name = ZONE_KIND_POLICY.get(conflict.kind, "gated-headway")
-    return SPEED_POLICIES[name](conflict, fleet, me, headway_s)
+    return SPEED_POLICIES[zone_policy("by-zone-kind", conflict.kind)](conflict, fleet, me, headway_s)

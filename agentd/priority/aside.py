@@ -1,0 +1,153 @@
+"""Stand aside: where a robot waits for an oncoming flow at a passage, so that the flow can get out.
+
+A passage (a door, a corridor) is one lane. A robot whose turn comes after a robot coming the
+other way through it must wait; waiting right in front of the mouth, it blocks the very robot it
+waits for, which cannot leave the passage (the hallway: robots that start at the corridor mouth
+held the whole oncoming batch inside the corridor for 15 s, and with 8 robots for good). So such
+a robot waits **beside the mouth, out of the exit lane**: at a holding spot a little back from
+the zone's edge and offset sideways by the two robots' half widths plus a clearance.
+
+Everything here is a private choice of the waiting robot (where it waits), made from what it
+observes; σ is not changed by it. The choice is sticky (:class:`Hold`) so that a robot turning
+away from the zone to reach its spot, and leaving the conflict set meanwhile, keeps going there
+while the oncoming robots are still in the zone's conflict set.
+
+Frames and units: map frame, metres, radians.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from agentd.priority.conflict import Fleet, inside_zone
+from agentd.priority.sigma import FOLLOW_COS, Conflict
+
+#: Start standing aside only this close (m) to the zone (or inside it).
+HOLD_REACH = 2.0
+#: The holding spots lie this far (m) back from the zone's edge, along the way in ...
+HOLD_BACK = (0.8, 1.4)
+#: ... and this much (m) beyond the two robots' half widths to the side of the lane.
+HOLD_CLEAR = 0.6
+#: A robot within this distance (m) of a spot is there (it then only turns to face the mouth).
+HOLD_TOL = 0.3
+#: The speed (m/s) to move to a holding spot at.
+HOLD_SPEED = 0.5
+#: A spot with another robot within this distance (m) of it is taken.
+HOLD_TAKEN = 0.45
+#: A robot whose wait has ended heads for the lane (:attr:`Hold.lane`) for at most this long (s).
+REJOIN_S = 4.0
+
+
+@dataclass(frozen=True, slots=True)
+class Hold:
+    """Standing aside at ``zone``: ``entry`` the mouth (m) where the robot's way enters the zone,
+    ``inward`` the direction (rad) into the zone there, ``spot`` where it waits (m).
+
+    :attr:`lane` is the point on the lane's axis half as far back from the mouth as the spot: the
+    robot faces it while it waits (so that the zone stays within its heading tolerance and it
+    stays in the conflict set), and drives there first when its wait ends, to turn into the lane
+    where there is room (straight from the spot to the mouth it would graze the jamb)."""
+
+    zone: str
+    entry: tuple[float, float]
+    inward: float
+    spot: tuple[float, float]
+
+    @property
+    def lane(self) -> tuple[float, float]:
+        u = np.array([math.cos(self.inward), math.sin(self.inward)])
+        e = np.asarray(self.entry)
+        p = e + 0.5 * float((np.asarray(self.spot) - e) @ u) * u
+        return float(p[0]), float(p[1])
+
+
+def oncoming_ahead(conflict: Conflict, fleet: Fleet, me: int, direction: float) -> bool:
+    """True when a robot whose turn comes before ``me``'s (every member, if ``me`` is not one) is
+    ahead of ``me`` along ``direction`` (rad) and heads against it (more than 135° off): it will
+    come through the passage toward ``me``."""
+    order = conflict.order
+    ahead_of_me = order[: order.index(me)] if me in order else order
+    c, s = math.cos(direction), math.sin(direction)
+    for j in ahead_of_me:
+        if j == me or math.cos(float(fleet.heading[j]) - direction) >= -FOLLOW_COS:
+            continue
+        dx, dy = fleet.xy[j] - fleet.xy[me]
+        if dx * c + dy * s > 0.0:
+            return True
+    return False
+
+
+def entry_of(zone, way: np.ndarray, here: np.ndarray, heading: float) -> tuple[np.ndarray, float] | None:
+    """The mouth (m) through which the robot's way (k, 2) from ``here`` enters ``zone``, and the
+    inward normal (rad) of the edge it crosses: the lane's axis, along which the oncoming robots
+    come out (the way itself may cut across the edge off the axis; see :func:`_mouth`). A robot
+    already inside steps back from ``here`` against its heading to the zone's edge. None when the
+    way does not enter the zone (or the edge is not found within 3 m)."""
+    if inside_zone(zone, here[None, :])[0]:
+        u = np.array([math.cos(heading), math.sin(heading)])
+        back = here[None, :] - np.arange(0.0, 3.0, 0.05)[:, None] * u[None, :]
+        out = np.flatnonzero(~inside_zone(zone, back))
+        if out.size == 0:
+            return None
+        a, b = back[int(out[0])], back[int(out[0]) - 1]
+    else:
+        k = np.flatnonzero(inside_zone(zone, way))
+        if k.size == 0 or k[0] == 0:
+            return None
+        a, b = way[k[0] - 1], way[k[0]]
+    for _ in range(12):  # bisect the crossing: a outside, b inside
+        m = 0.5 * (a + b)
+        if inside_zone(zone, m[None, :])[0]:
+            b = m
+        else:
+            a = m
+    return _mouth(zone, b)
+
+
+def _mouth(zone, point: np.ndarray) -> tuple[np.ndarray, float]:
+    """The mouth of ``zone`` on its edge nearest ``point`` (on the boundary): the foot of the zone
+    centroid on that edge (the lane's axis, wherever the way cut across the edge; clamped to the
+    edge) and the edge's inward normal (rad)."""
+    poly = np.asarray(zone.polygon, dtype=float)
+    e = np.roll(poly, -1, axis=0) - poly
+    len2 = np.maximum(np.einsum("pk,pk->p", e, e), 1e-18)
+    t = np.clip(np.einsum("pk,pk->p", point[None, :] - poly, e) / len2, 0.0, 1.0)
+    k = int(np.argmin(np.hypot(*(poly + t[:, None] * e - point[None, :]).T)))
+    ex, ey = e[k]
+    n = np.array([-ey, ex]) / max(math.hypot(ex, ey), 1e-12)
+    if not inside_zone(zone, (point + 0.02 * n)[None, :])[0]:
+        n = -n
+    tc = min(max(float((np.asarray(zone.centroid, dtype=float) - poly[k]) @ e[k] / len2[k]), 0.0), 1.0)
+    return poly[k] + tc * e[k], math.atan2(float(n[1]), float(n[0]))
+
+
+def spots(entry: np.ndarray, inward: float, side: float) -> list[np.ndarray]:
+    """The holding spots (m) beside a mouth at ``entry`` entered in direction ``inward``: right
+    then left of the way in, near then farther back, ``side`` m off its line."""
+    u = np.array([math.cos(inward), math.sin(inward)])
+    left = np.array([-u[1], u[0]])
+    return [entry - b * u + sgn * side * left for b in HOLD_BACK for sgn in (-1.0, 1.0)]
+
+
+def choose_spot(
+    candidates: list[np.ndarray],
+    here: np.ndarray,
+    others_xy: np.ndarray,
+    free: Callable[[np.ndarray], bool],
+) -> np.ndarray | None:
+    """The candidate nearest ``here`` that ``free`` accepts (no wall there) and no other robot
+    (``others_xy`` (k, 2)) has taken; None if there is none."""
+    best, best_d = None, math.inf
+    for p in candidates:
+        if others_xy.size and float(np.min(np.hypot(*(others_xy - p).T))) < HOLD_TAKEN:
+            continue
+        if not free(p):
+            continue
+        d = float(np.hypot(*(p - here)))
+        if d < best_d:
+            best, best_d = p, d
+    return best
