@@ -32,7 +32,7 @@ HOLD_REACH = 2.0
 HOLD_BACK = (0.8, 1.4)
 #: ... and this much (m) beyond the two robots' half widths to the side of the lane.
 HOLD_CLEAR = 0.6
-#: A robot within this distance (m) of a spot is there (it then only turns to face the mouth).
+#: A robot within this distance (m) of a spot is there (it then only turns to face the lane).
 HOLD_TOL = 0.3
 #: The speed (m/s) to move to a holding spot at.
 HOLD_SPEED = 0.5
