@@ -17,7 +17,7 @@ One cycle:
    the (σ-constrained) speed limit; halt when no arc is free. The exceptions (make way, turn in
    place, detour, back off) are the recovery manoeuvres of :mod:`agentd.recovery`; a robot the
    top level tells to stand aside (:mod:`agentd.priority.aside`) drives to its holding spot
-   instead of the carrot and waits there facing the mouth.
+   instead of the carrot and waits there facing the lane (:attr:`Hold.lane`).
 """
 
 from __future__ import annotations
@@ -357,7 +357,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
 
 
 SHORTCUT_LEN = 3.0  # m: a new plan's vertices this close (along it) to its start may be skipped
-HOLD_FACE_TOL = math.radians(15.0)  # rad: standing aside, a robot turns to face the mouth to this
+HOLD_FACE_TOL = math.radians(15.0)  # rad: standing aside, a robot turns to face the lane to this
 TURN_CREEP = 0.3  # m/s: a robot may always go this fast while its yaw rate catches up with an arc
 
 
