@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agentd.priority.conflict import Fleet, inside_zone
+from agentd.priority.conflict import Fleet, inside_zone, zone_edges
 from agentd.priority.sigma import FOLLOW_COS, Conflict
 
 #: Start standing aside only this close (m) to the zone (or inside it).
@@ -112,9 +112,7 @@ def _mouth(zone, point: np.ndarray) -> tuple[np.ndarray, float]:
     """The mouth of ``zone`` on its edge nearest ``point`` (on the boundary): the foot of the zone
     centroid on that edge (the lane's axis, wherever the way cut across the edge; clamped to the
     edge) and the edge's inward normal (rad)."""
-    poly = np.asarray(zone.polygon, dtype=float)
-    e = np.roll(poly, -1, axis=0) - poly
-    len2 = np.maximum(np.einsum("pk,pk->p", e, e), 1e-18)
+    poly, e, len2 = zone_edges(zone)
     t = np.clip(np.einsum("pk,pk->p", point[None, :] - poly, e) / len2, 0.0, 1.0)
     k = int(np.argmin(np.hypot(*(poly + t[:, None] * e - point[None, :]).T)))
     ex, ey = e[k]
@@ -133,6 +131,11 @@ def spots(entry: np.ndarray, inward: float, side: float) -> list[np.ndarray]:
     return [entry - b * u + sgn * side * left for b in HOLD_BACK for sgn in (-1.0, 1.0)]
 
 
+def taken(p: np.ndarray, others_xy: np.ndarray) -> bool:
+    """True when another robot (``others_xy`` (k, 2), m) is within ``HOLD_TAKEN`` of ``p``."""
+    return bool(others_xy.size) and float(np.min(np.hypot(*(others_xy - p).T))) < HOLD_TAKEN
+
+
 def choose_spot(
     candidates: list[np.ndarray],
     here: np.ndarray,
@@ -143,9 +146,7 @@ def choose_spot(
     (``others_xy`` (k, 2)) has taken; None if there is none."""
     best, best_d = None, math.inf
     for p in candidates:
-        if others_xy.size and float(np.min(np.hypot(*(others_xy - p).T))) < HOLD_TAKEN:
-            continue
-        if not free(p):
+        if taken(p, others_xy) or not free(p):
             continue
         d = float(np.hypot(*(p - here)))
         if d < best_d:

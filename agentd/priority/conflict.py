@@ -224,6 +224,12 @@ def _inside_and_nearest(zone, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     return inside, np.column_stack((qx[rows, k], qy[rows, k])), dk
 
 
+def zone_edges(zone) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The zone polygon's edges: start points (P, 2), edge vectors (P, 2) and |e|² (P,), m."""
+    ax, ay, ex, ey, len2, _ = _edges(zone)
+    return np.column_stack((ax, ay)), np.column_stack((ex, ey)), len2
+
+
 def inside_zone(zone, xy: np.ndarray) -> np.ndarray:
     """(k,) bool: which of the points ``xy`` (k, 2) lie in the zone polygon (boundary inclusive)."""
     if len(xy) == 0:

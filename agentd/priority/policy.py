@@ -24,7 +24,6 @@ from agentd.priority.aside import (
     HOLD_CLEAR,
     HOLD_REACH,
     HOLD_SPEED,
-    HOLD_TAKEN,
     HOLD_TOL,
     REJOIN_S,
     Hold,
@@ -32,6 +31,7 @@ from agentd.priority.aside import (
     entry_of,
     oncoming_ahead,
     spots,
+    taken,
 )
 from agentd.priority.conflict import EXIT_DIST, MAX_PREDICT_S, Fleet, Track, smooth
 from agentd.priority.sigma import Conflict, conflict_order
@@ -225,7 +225,8 @@ def _rejoin(obs: Observation, prev: PriorityMemory, hold: Hold | None) -> tuple[
     own = obs.own.pose
     if math.hypot(x - own.x, y - own.y) <= HOLD_TOL:
         return None
-    if any(math.hypot(x - o.pose.x, y - o.pose.y) < HOLD_TAKEN for o in obs.others):
+    others = np.array([(o.pose.x, o.pose.y) for o in obs.others], dtype=float).reshape(-1, 2)
+    if taken(np.array([x, y]), others):
         return None
     return prev.rejoin
 
@@ -268,8 +269,7 @@ def _stand_aside(
         zone_conflict = found.get(prev.zone)
         if zone_conflict is None or not oncoming_ahead(zone_conflict[1], fleet, 0, prev.inward):
             return None
-        spot = np.array(prev.spot)
-        if others.size and float(np.min(np.hypot(*(others - spot).T))) < HOLD_TAKEN:
+        if taken(np.array(prev.spot), others):
             entry = np.array(prev.entry)
             new = choose_spot(spots(entry, prev.inward, side), here, others, free(entry))
             if new is None:
