@@ -38,7 +38,6 @@ from agentd.planner.critics import score
 from agentd.planner.obstacles import WallCloud, robots_points
 from agentd.planner.speed import stopping_distance, time_optimal_speed
 from agentd.planner.window import lateral_speed_limit, lateral_window, yaw_window
-from agentd.priority.aside import HOLD_TOL
 from agentd.priority.conflict import EXIT_DIST, EXIT_HEADING, MAX_PREDICT_S, Fleet, zone_view
 from agentd.priority.policy import snupi_priority
 from agentd.recovery import (
@@ -281,7 +280,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     pts = to_body(now_map, own.pose.x, own.pose.y, th) if len(now_map) else np.zeros((0, 2))
     pred = to_body(pred_map, own.pose.x, own.pose.y, th) if len(pred_map) else np.zeros((0, 2))
     near = Near.of(pts, pred)
-    if hold is not None and math.hypot(target_map[0] - pos[0], target_map[1] - pos[1]) <= HOLD_TOL:
+    if hold is not None and math.hypot(target_map[0] - pos[0], target_map[1] - pos[1]) <= hold.tol:
         # there: face the lane (staying in the conflict set, ready for its turn), where it is free
         lane = hold.lane
         face = wrap_angle(math.atan2(lane[1] - pos[1], lane[0] - pos[0]) - th)
@@ -292,7 +291,10 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     step = make_way(obs, memory, near, cap, v)
     if step is not None:
         return step
-    step, memory = turn_in_place(obs, memory, near, bearing, v)
+    # a holding spot (or the lane point) is a short, exact move beside a wall: face it, then go
+    # straight; an arc toward it swings through the exit lane and runs into the jamb
+    fov = HOLD_FOV_DEG if hold is not None or rejoin is not None else None
+    step, memory = turn_in_place(obs, memory, near, bearing, v, fov)
     if step is not None:
         return step
 
@@ -358,6 +360,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
 
 SHORTCUT_LEN = 3.0  # m: a new plan's vertices this close (along it) to its start may be skipped
 HOLD_FACE_TOL = math.radians(15.0)  # rad: standing aside, a robot turns to face the lane to this
+HOLD_FOV_DEG = 20.0  # deg: going to a holding spot or the lane point, it turns in place beyond this
 TURN_CREEP = 0.3  # m/s: a robot may always go this fast while its yaw rate catches up with an arc
 
 

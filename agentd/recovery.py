@@ -150,10 +150,11 @@ def in_the_way(obs: Observation, memory: Memory) -> bool:
 
 
 def turn_in_place(
-    obs: Observation, memory: Memory, near: Near, bearing: float, v: float
+    obs: Observation, memory: Memory, near: Near, bearing: float, v: float, fov_deg: float | None = None
 ) -> tuple[Step | None, Memory]:
     """A robot that can turn in place and whose carrot lies outside its field of view
-    (``local_fov_deg``; not during a detour) turns toward it until within 10°: braking first, then
+    (``fov_deg``, by default ``local_fov_deg``; not during a detour) turns toward it until within
+    10°: braking first, then
     turning if the disc it sweeps is free, else moving off to where it is. Too close to anything to
     do either, it plans an arc this cycle instead (the back-off handles a pinned robot) and tries
     again next cycle: a robot that waited for ever might be the one the others wait for.
@@ -163,7 +164,7 @@ def turn_in_place(
     spec = obs.spec
     if not spec.can_turn_in_place:
         return None, memory
-    fov = math.radians(spec.config.planner.local_fov_deg)
+    fov = math.radians(spec.config.planner.local_fov_deg if fov_deg is None else fov_deg)
     turning = memory.turning
     if not turning and abs(bearing) > fov and memory.detour_until <= obs.t:
         turning = True

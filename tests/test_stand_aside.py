@@ -17,7 +17,16 @@ import pytest
 from agentd.agent import Memory, Observation, RobotSpec, decide
 from agentd.core.config import load_robot_config
 from agentd.core.types import Pose, RobotState, Twist
-from agentd.priority.aside import HOLD_BACK, HOLD_CLEAR, entry_of, oncoming_ahead, spots
+from agentd.priority.aside import (
+    HOLD_BACK,
+    HOLD_CLEAR,
+    READY_DIST,
+    READY_ROOM,
+    READY_TOL,
+    entry_of,
+    oncoming_ahead,
+    spots,
+)
 from agentd.priority.conflict import Fleet
 from agentd.priority.policy import PriorityMemory
 from agentd.priority.sigma import Conflict
@@ -158,12 +167,13 @@ def _run(obs: Observation, memory: Memory, cycles: int) -> tuple[Observation, Me
 
 
 def test_a_robot_waiting_for_an_oncoming_robot_moves_out_of_the_exit_lane() -> None:
-    # r0 comes east through the corridor, 3 m in, toward r1 waiting at the east mouth facing west
-    coming = RobotState("r0", Pose(2.0, 0.0, EAST), Twist(1.0, 0.0, 0.0), SPEC.footprint, 2.0, stamp=0.0)
+    # r0 comes east through the corridor, 5 m in, toward r1 waiting at the east mouth facing west
+    coming = RobotState("r0", Pose(0.0, 0.0, EAST), Twist(1.0, 0.0, 0.0), SPEC.footprint, 2.0, stamp=0.0)
     obs, memory = _waiting_at_the_east_mouth([coming])
     obs, memory, statuses = _run(obs, memory, 160)  # 4 s
     hold = memory.priority.hold
     assert isinstance(memory.priority, PriorityMemory) and hold is not None
+    assert not hold.ready  # r0 is still far from the mouth: no stepping up yet
     lane_clear = SPEC.footprint.half_width * 2 + HOLD_CLEAR - 0.2
     assert abs(obs.own.pose.y) >= lane_clear  # out of the lane r0 comes out along
     assert obs.own.pose.x > 5.0 + SPEC.footprint.radius  # and it never entered the corridor
@@ -177,8 +187,31 @@ def test_a_robot_waiting_for_an_oncoming_robot_moves_out_of_the_exit_lane() -> N
     assert memory.priority.sigma.get("corridor") == 2
 
 
+def test_as_the_last_oncoming_robot_nears_the_mouth_it_steps_up_beside_it() -> None:
+    coming = RobotState("r0", Pose(0.0, 0.0, EAST), Twist(1.0, 0.0, 0.0), SPEC.footprint, 2.0, stamp=0.0)
+    obs, memory = _waiting_at_the_east_mouth([coming])
+    obs, memory, _ = _run(obs, memory, 160)
+    first = memory.priority.hold
+    assert first is not None and not first.ready
+    # r0 is now 2 m from the mouth (within READY_DIST): about to come out
+    near = replace(coming, pose=Pose(5.0 - READY_DIST + 1.0, 0.0, EAST), stamp=obs.t)
+    obs = replace(obs, others=(near,))
+    obs, memory, statuses = _run(obs, memory, 120)  # 3 s
+    hold = memory.priority.hold
+    assert hold is not None and hold.ready
+    room = SPEC.footprint.radius + SPEC.config.planner.obstacle_margin
+    assert hold.spot[0] - 5.0 == pytest.approx(room + READY_ROOM)  # nearer the mouth, clear of the wall
+    assert hold.spot[1] == pytest.approx(first.spot[1])  # as far off the axis: still out of the exit lane
+    assert hold.lane == first.lane and hold.entry == first.entry
+    here = obs.own.pose
+    assert math.hypot(here.x - hold.spot[0], here.y - hold.spot[1]) <= READY_TOL
+    assert hold.spot[0] - 5.0 < first.spot[0] - 5.0 - 0.25  # a real step up, not within tolerance
+    assert here.x > 5.0 + SPEC.footprint.radius and statuses[-1] == "stand-aside"
+    assert memory.priority.sigma.get("corridor") == 2  # it kept its turn
+
+
 def test_when_the_wait_ends_it_heads_for_the_lane_first() -> None:
-    coming = RobotState("r0", Pose(2.0, 0.0, EAST), Twist(1.0, 0.0, 0.0), SPEC.footprint, 2.0, stamp=0.0)
+    coming = RobotState("r0", Pose(0.0, 0.0, EAST), Twist(1.0, 0.0, 0.0), SPEC.footprint, 2.0, stamp=0.0)
     obs, memory = _waiting_at_the_east_mouth([coming])
     obs, memory, _ = _run(obs, memory, 160)
     lane = memory.priority.hold.lane

@@ -29,56 +29,108 @@ from agentd.priority.sigma import FOLLOW_COS, Conflict
 #: Start standing aside only this close (m) to the zone (or inside it).
 HOLD_REACH = 2.0
 #: The holding spots lie this far (m) back from the zone's edge, along the way in ...
-HOLD_BACK = (0.8, 1.4)
+HOLD_BACK = (1.0, 1.5)
 #: ... and this much (m) beyond the two robots' half widths to the side of the lane.
 HOLD_CLEAR = 0.6
 #: A robot within this distance (m) of a spot is there (it then only turns to face the lane).
-HOLD_TOL = 0.3
+HOLD_TOL = 0.15
 #: The speed (m/s) to move to a holding spot at.
 HOLD_SPEED = 0.5
 #: A spot with another robot within this distance (m) of it is taken.
 HOLD_TAKEN = 0.45
 #: A robot whose wait has ended heads for the lane (:attr:`Hold.lane`) for at most this long (s).
 REJOIN_S = 4.0
+#: Once every robot it waits for is within this distance (m) of the mouth (the last of the oncoming
+#: flow is about to come out), a robot standing aside at its spot steps up beside the mouth ...
+READY_DIST = 3.0
+#: ... to a spot its footprint's radius plus its obstacle margin plus this (m) back from the zone's
+#: edge (clear of the wall the mouth is in), on the same side and as far off the axis ...
+READY_ROOM = 0.15
+#: ... and stops within this distance (m) of it (the step up is short: a looser tolerance would end it
+#: before it began).
+READY_TOL = 0.08
 
 
 @dataclass(frozen=True, slots=True)
 class Hold:
     """Standing aside at ``zone``: ``entry`` the mouth (m) where the robot's way enters the zone,
-    ``inward`` the direction (rad) into the zone there, ``spot`` where it waits (m).
-
-    :attr:`lane` is the point on the lane's axis half as far back from the mouth as the spot: the
-    robot faces it while it waits (so that the zone stays within its heading tolerance and it
-    stays in the conflict set), and drives there first when its wait ends, to turn into the lane
-    where there is room (straight from the spot to the mouth it would graze the jamb)."""
+    ``inward`` the direction (rad) into the zone there, ``spot`` where it waits (m), ``lane`` the
+    point on the lane's axis (m) it faces while it waits and drives to first when the wait ends
+    (see :meth:`at`), ``ready`` whether it has stepped up (see :func:`ready_spot`)."""
 
     zone: str
     entry: tuple[float, float]
     inward: float
     spot: tuple[float, float]
+    lane: tuple[float, float]
+    ready: bool = False
 
     @property
-    def lane(self) -> tuple[float, float]:
-        u = np.array([math.cos(self.inward), math.sin(self.inward)])
-        e = np.asarray(self.entry)
-        p = e + 0.5 * float((np.asarray(self.spot) - e) @ u) * u
-        return float(p[0]), float(p[1])
+    def tol(self) -> float:
+        """Within this distance (m) of :attr:`spot` the robot is there."""
+        return READY_TOL if self.ready else HOLD_TOL
+
+    @classmethod
+    def at(cls, zone: str, entry: np.ndarray, inward: float, spot: np.ndarray) -> Hold:
+        """A hold at ``spot``. Its lane point is on the axis half as far back from the mouth as the
+        spot: facing it, the robot keeps the zone within its heading tolerance (and so its place in
+        the conflict set); driving there first, it turns into the lane where there is room
+        (straight from the spot to the mouth it would graze the jamb)."""
+        u = np.array([math.cos(inward), math.sin(inward)])
+        lane = entry + 0.5 * float((spot - entry) @ u) * u
+        return cls(zone, _xy(entry), inward, _xy(spot), _xy(lane))
+
+    def moved_to(self, spot: np.ndarray, ready: bool) -> Hold:
+        """The same hold (mouth, lane point) at another spot."""
+        return Hold(self.zone, self.entry, self.inward, _xy(spot), self.lane, ready)
 
 
-def oncoming_ahead(conflict: Conflict, fleet: Fleet, me: int, direction: float) -> bool:
-    """True when a robot whose turn comes before ``me``'s (every member, if ``me`` is not one) is
-    ahead of ``me`` along ``direction`` (rad) and heads against it (more than 135° off): it will
-    come through the passage toward ``me``."""
+def _xy(p: np.ndarray) -> tuple[float, float]:
+    return float(p[0]), float(p[1])
+
+
+def oncoming(conflict: Conflict, fleet: Fleet, me: int, direction: float) -> list[int]:
+    """The robots (fleet indices) whose turn comes before ``me``'s (every member, if ``me`` is not
+    one) that are ahead of ``me`` along ``direction`` (rad) and head against it (more than 135°
+    off): they will come through the passage toward ``me``."""
     order = conflict.order
     ahead_of_me = order[: order.index(me)] if me in order else order
     c, s = math.cos(direction), math.sin(direction)
+    out = []
     for j in ahead_of_me:
         if j == me or math.cos(float(fleet.heading[j]) - direction) >= -FOLLOW_COS:
             continue
         dx, dy = fleet.xy[j] - fleet.xy[me]
         if dx * c + dy * s > 0.0:
-            return True
-    return False
+            out.append(j)
+    return out
+
+
+def oncoming_ahead(conflict: Conflict, fleet: Fleet, me: int, direction: float) -> bool:
+    """True when some robot is :func:`oncoming` toward ``me``."""
+    return bool(oncoming(conflict, fleet, me, direction))
+
+
+def about_out(hold: Hold, xy: np.ndarray) -> bool:
+    """True when every robot at ``xy`` (k, 2; k ≥ 1), which ``hold`` waits for, is within
+    ``READY_DIST`` of the mouth along the way in: the last of the oncoming flow is coming out."""
+    u = np.array([math.cos(hold.inward), math.sin(hold.inward)])
+    return bool(xy.size) and float(np.max((xy - np.asarray(hold.entry)) @ u)) <= READY_DIST
+
+
+def ready_spot(hold: Hold, room: float) -> np.ndarray:
+    """Where a robot standing aside at ``hold`` steps up to when the last robot it waits for is
+    about to come out: ``room`` (m: its footprint's radius plus obstacle margin) plus
+    ``READY_ROOM`` back from the zone's edge, on its side of the lane and as far off the axis as
+    its spot. It is still out of the exit lane, and its way in is shorter: it can
+    follow the last oncoming robot in as soon as that one is out, instead of standing still until
+    then (SocialGym's deadlock rule, every robot not yet arrived still for 2.5 s, ended hallway 5
+    episodes just as the last oncoming robot arrived)."""
+    u = np.array([math.cos(hold.inward), math.sin(hold.inward)])
+    left = np.array([-u[1], u[0]])
+    e = np.asarray(hold.entry)
+    off = float((np.asarray(hold.spot) - e) @ left)
+    return e - (room + READY_ROOM) * u + off * left
 
 
 def entry_of(zone, way: np.ndarray, here: np.ndarray, heading: float) -> tuple[np.ndarray, float] | None:

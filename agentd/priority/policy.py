@@ -27,9 +27,12 @@ from agentd.priority.aside import (
     HOLD_TOL,
     REJOIN_S,
     Hold,
+    about_out,
     choose_spot,
     entry_of,
+    oncoming,
     oncoming_ahead,
+    ready_spot,
     spots,
     taken,
 )
@@ -267,14 +270,22 @@ def _stand_aside(
 
     if prev is not None:
         zone_conflict = found.get(prev.zone)
-        if zone_conflict is None or not oncoming_ahead(zone_conflict[1], fleet, 0, prev.inward):
+        if zone_conflict is None:
             return None
+        coming = oncoming(zone_conflict[1], fleet, 0, prev.inward)
+        if not coming:
+            return None
+        entry = np.array(prev.entry)
+        at_spot = math.hypot(here[0] - prev.spot[0], here[1] - prev.spot[1]) <= prev.tol
+        if not prev.ready and at_spot and about_out(prev, fleet.xy[coming]):
+            step_up = ready_spot(prev, room)
+            if not taken(step_up, others) and free(entry)(step_up):
+                return prev.moved_to(step_up, ready=True)
         if taken(np.array(prev.spot), others):
-            entry = np.array(prev.entry)
             new = choose_spot(spots(entry, prev.inward, side), here, others, free(entry))
             if new is None:
                 return prev
-            return Hold(prev.zone, prev.entry, prev.inward, (float(new[0]), float(new[1])))
+            return prev.moved_to(new, ready=False)
         return prev
     way = _path_ahead(obs, memory, reach)
     for name, (zone, conflict) in found.items():
@@ -293,5 +304,5 @@ def _stand_aside(
         spot = choose_spot(spots(point, inward, side), here, others, free(point))
         if spot is None:
             continue
-        return Hold(name, (float(point[0]), float(point[1])), inward, (float(spot[0]), float(spot[1])))
+        return Hold.at(name, point, inward, spot)
     return None
