@@ -20,6 +20,7 @@ from agentd.core.types import Pose, RobotState, Twist
 from agentd.priority.aside import (
     HOLD_BACK,
     HOLD_CLEAR,
+    HOLD_TOL,
     READY_DIST,
     READY_ROOM,
     READY_TOL,
@@ -205,7 +206,7 @@ def test_as_the_last_oncoming_robot_nears_the_mouth_it_steps_up_beside_it() -> N
     assert hold.lane == first.lane and hold.entry == first.entry
     here = obs.own.pose
     assert math.hypot(here.x - hold.spot[0], here.y - hold.spot[1]) <= READY_TOL
-    assert hold.spot[0] - 5.0 < first.spot[0] - 5.0 - 0.25  # a real step up, not within tolerance
+    assert first.spot[0] - hold.spot[0] > HOLD_TOL  # a real step up, more than the spot's tolerance
     assert here.x > 5.0 + SPEC.footprint.radius and statuses[-1] == "stand-aside"
     assert memory.priority.sigma.get("corridor") == 2  # it kept its turn
 

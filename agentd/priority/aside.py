@@ -5,7 +5,10 @@ other way through it must wait; waiting right in front of the mouth, it blocks t
 waits for, which cannot leave the passage (the hallway: robots that start at the corridor mouth
 held the whole oncoming batch inside the corridor for 15 s, and with 8 robots for good). So such
 a robot waits **beside the mouth, out of the exit lane**: at a holding spot a little back from
-the zone's edge and offset sideways by the two robots' half widths plus a clearance.
+the zone's edge and offset sideways by the two robots' half widths plus a clearance. When the
+last robot it waits for is about to come out (within ``READY_DIST`` of the mouth), it *steps up*
+beside the mouth (:func:`ready_spot`), still out of the exit lane, so that it can follow that
+robot in as soon as it is out.
 
 Everything here is a private choice of the waiting robot (where it waits), made from what it
 observes; σ is not changed by it. The choice is sticky (:class:`Hold`) so that a robot turning
@@ -29,7 +32,7 @@ from agentd.priority.sigma import FOLLOW_COS, Conflict
 #: Start standing aside only this close (m) to the zone (or inside it).
 HOLD_REACH = 2.0
 #: The holding spots lie this far (m) back from the zone's edge, along the way in ...
-HOLD_BACK = (1.0, 1.5)
+HOLD_BACK = (0.8, 1.4)
 #: ... and this much (m) beyond the two robots' half widths to the side of the lane.
 HOLD_CLEAR = 0.6
 #: A robot within this distance (m) of a spot is there (it then only turns to face the lane).

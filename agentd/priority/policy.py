@@ -216,7 +216,7 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
 
 def _rejoin(obs: Observation, prev: PriorityMemory, hold: Hold | None) -> tuple[float, float, float] | None:
     """The lane point this robot heads for now that its wait beside a mouth has ended, if any: set
-    when the wait ends, kept for ``REJOIN_S`` until the robot is there (or another robot is)."""
+    when the wait ends, kept for ``REJOIN_S`` until the robot is there."""
     if hold is not None:
         return None
     if prev.hold is not None:
@@ -228,9 +228,9 @@ def _rejoin(obs: Observation, prev: PriorityMemory, hold: Hold | None) -> tuple[
     own = obs.own.pose
     if math.hypot(x - own.x, y - own.y) <= HOLD_TOL:
         return None
-    others = np.array([(o.pose.x, o.pose.y) for o in obs.others], dtype=float).reshape(-1, 2)
-    if taken(np.array([x, y]), others):
-        return None
+    # kept while another robot stands on the lane point too (the planner waits behind it): going
+    # straight for the mouth from beside it instead, at full speed, the robot swung into the one-lane
+    # corridor 25° off its axis and touched the wall (hallway 5, trial 4)
     return prev.rejoin
 
 
@@ -277,7 +277,7 @@ def _stand_aside(
             return None
         entry = np.array(prev.entry)
         at_spot = math.hypot(here[0] - prev.spot[0], here[1] - prev.spot[1]) <= prev.tol
-        if not prev.ready and at_spot and about_out(prev, fleet.xy[coming]):
+        if not prev.ready and at_spot and len(coming) == 1 and about_out(prev, fleet.xy[coming]):
             step_up = ready_spot(prev, room)
             if not taken(step_up, others) and free(entry)(step_up):
                 return prev.moved_to(step_up, ready=True)
