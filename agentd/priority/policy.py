@@ -72,6 +72,7 @@ class PriorityMemory:
     tracks: dict[str, Track] = field(default_factory=dict)
     hold: Hold | None = None
     rejoin: tuple[float, float, float] | None = None
+    slow_until: float = -math.inf
 
 
 def _path_ahead(obs: Observation, memory: Memory, length: float, step: float = 0.5) -> np.ndarray:
@@ -197,7 +198,8 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     if hold is not None:
         caps[hold.zone] = HOLD_SPEED  # moving aside (or waiting there) instead of to the stop line
     cap = min(caps.values(), default=math.inf)
-    if rejoin is not None:  # slowly back to the lane, to turn into it there (it is one lane wide)
+    slow_until = _slow_until(obs, prev, rejoin)
+    if obs.t < slow_until:  # slowly back to the lane, to turn into it there (it is one lane wide)
         cap = min(cap, HOLD_SPEED)
     return cap, PriorityMemory(
         last_own=obs.own,
@@ -211,12 +213,13 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
         tracks=tracks,
         hold=hold,
         rejoin=rejoin,
+        slow_until=slow_until,
     )
 
 
 def _rejoin(obs: Observation, prev: PriorityMemory, hold: Hold | None) -> tuple[float, float, float] | None:
     """The lane point this robot heads for now that its wait beside a mouth has ended, if any: set
-    when the wait ends, kept for ``REJOIN_S`` until the robot is there."""
+    when the wait ends, kept for ``REJOIN_S`` until the robot is there (or another robot is)."""
     if hold is not None:
         return None
     if prev.hold is not None:
@@ -228,10 +231,24 @@ def _rejoin(obs: Observation, prev: PriorityMemory, hold: Hold | None) -> tuple[
     own = obs.own.pose
     if math.hypot(x - own.x, y - own.y) <= HOLD_TOL:
         return None
-    # kept while another robot stands on the lane point too (the planner waits behind it): going
-    # straight for the mouth from beside it instead, at full speed, the robot swung into the one-lane
-    # corridor 25° off its axis and touched the wall (hallway 5, trial 4)
+    others = np.array([(o.pose.x, o.pose.y) for o in obs.others], dtype=float).reshape(-1, 2)
+    if taken(np.array([x, y]), others):
+        return None
     return prev.rejoin
+
+
+def _slow_until(obs: Observation, prev: PriorityMemory, rejoin: tuple[float, float, float] | None) -> float:
+    """Until when (s) this robot, back on its way from beside a mouth, keeps to ``HOLD_SPEED``:
+    ``REJOIN_S`` from the end of its wait, even once it no longer heads for the lane point (another
+    robot stands there). From beside the mouth straight at it, at full speed, a robot swung into the
+    one-lane corridor 25° off its axis and touched the wall at 0.7 m/s (hallway 5, trial 4)."""
+    if rejoin is not None:
+        return rejoin[2]
+    if prev.rejoin is not None:  # the leg ended this cycle: there (done), timed out or the point taken
+        own = obs.own.pose
+        there = math.hypot(prev.rejoin[0] - own.x, prev.rejoin[1] - own.y) <= HOLD_TOL
+        return -math.inf if there else prev.rejoin[2]
+    return prev.slow_until
 
 
 def _stand_aside(
