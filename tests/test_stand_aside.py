@@ -20,6 +20,7 @@ from agentd.core.types import Pose, RobotState, Twist
 from agentd.priority.aside import (
     HOLD_BACK,
     HOLD_CLEAR,
+    HOLD_SPEED,
     HOLD_TOL,
     READY_DIST,
     READY_ROOM,
@@ -226,6 +227,29 @@ def test_when_the_wait_ends_it_heads_for_the_lane_first() -> None:
     start = math.hypot(obs.own.pose.x - x, obs.own.pose.y - y)
     obs, memory, _ = _run(obs, memory, 60)
     assert math.hypot(obs.own.pose.x - x, obs.own.pose.y - y) < start  # toward the lane point
+
+
+def test_with_another_robot_on_the_lane_point_it_goes_on_but_slowly() -> None:
+    coming = RobotState("r0", Pose(0.0, 0.0, EAST), Twist(1.0, 0.0, 0.0), SPEC.footprint, 2.0, stamp=0.0)
+    obs, memory = _waiting_at_the_east_mouth([coming])
+    obs, memory, _ = _run(obs, memory, 160)
+    lane = memory.priority.hold.lane
+    gone = RobotState("r0", Pose(7.5, -1.0, EAST), Twist(), SPEC.footprint, 2.0, stamp=obs.t)
+    obs = replace(obs, others=(gone,))
+    obs, memory, _ = _run(obs, memory, 1)  # the wait is over: the leg to the lane point begins
+    until = memory.priority.rejoin[2]
+    # a third robot now stands on the lane point: the robot no longer heads there ...
+    there = RobotState("r2", Pose(lane[0], lane[1], WEST), Twist(), SPEC.footprint, 2.0, stamp=obs.t)
+    obs = replace(obs, others=(gone, there))
+    obs, memory, _ = _run(obs, memory, 1)
+    assert memory.priority.rejoin is None
+    # ... but keeps to the stand-aside speed until the leg's time is over (not at full speed from
+    # beside the mouth into the one-lane corridor)
+    assert memory.priority.slow_until == pytest.approx(until)
+    assert memory.priority.cap <= HOLD_SPEED
+    t_left = until - obs.t
+    obs, memory, _ = _run(obs, memory, int(t_left / obs.dt) + 2)
+    assert obs.t > until and memory.priority.cap > HOLD_SPEED
 
 
 def test_a_robot_with_no_oncoming_robot_does_not_stand_aside() -> None:
