@@ -154,8 +154,8 @@ def turn_in_place(
 ) -> tuple[Step | None, Memory]:
     """A robot that can turn in place and whose carrot lies outside its field of view
     (``fov_deg``, by default ``local_fov_deg``; not during a detour) turns toward it until within
-    10°: braking first, then
-    turning if the disc it sweeps is free, else moving off to where it is. Too close to anything to
+    10°: braking first, then turning if the disc it sweeps is free, else moving off to where it is.
+    Too close to anything to
     do either, it plans an arc this cycle instead (the back-off handles a pinned robot) and tries
     again next cycle: a robot that waited for ever might be the one the others wait for.
 

@@ -6,7 +6,7 @@ waits for, which cannot leave the passage (the hallway: robots that start at the
 held the whole oncoming batch inside the corridor for 15 s, and with 8 robots for good). So such
 a robot waits **beside the mouth, out of the exit lane**: at a holding spot a little back from
 the zone's edge and offset sideways by the two robots' half widths plus a clearance. When the
-last robot it waits for is about to come out (within ``READY_DIST`` of the mouth), it *steps up*
+one robot it still waits for is about to come out (within ``READY_DIST`` of the mouth), it *steps up*
 beside the mouth (:func:`ready_spot`), still out of the exit lane, so that it can follow that
 robot in as soon as it is out.
 
@@ -43,8 +43,9 @@ HOLD_SPEED = 0.5
 HOLD_TAKEN = 0.45
 #: A robot whose wait has ended heads for the lane (:attr:`Hold.lane`) for at most this long (s).
 REJOIN_S = 4.0
-#: Once every robot it waits for is within this distance (m) of the mouth (the last of the oncoming
-#: flow is about to come out), a robot standing aside at its spot steps up beside the mouth ...
+#: Once the one robot it still waits for is within this distance (m) of the mouth (the last of the
+#: oncoming flow is about to come out), a robot standing aside at its spot steps up beside the mouth
+#: (with more still to come out, it would stand in their way to their goals) ...
 READY_DIST = 3.0
 #: ... to a spot its footprint's radius plus its obstacle margin plus this (m) back from the zone's
 #: edge (clear of the wall the mouth is in), on the same side and as far off the axis ...

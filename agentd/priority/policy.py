@@ -59,7 +59,8 @@ class PriorityMemory:
     ``published``: the robot's own states as it published them over the last ``MAX_PREDICT_S``
     (see :func:`_own_as_seen`); ``hold``: where it stands aside for an oncoming flow, if it does
     (see ``agentd.priority.aside``); ``rejoin``: the point (x, y m) on the lane it heads for
-    after standing aside, and until when (s)."""
+    after standing aside, and until when (s); ``slow_until``: until when (s) it keeps to the
+    stand-aside speed after that (see :func:`_slow_until`)."""
 
     last_own: RobotState | None = None
     published: tuple[RobotState, ...] = ()  # own states as published (stamped), oldest first
