@@ -212,15 +212,20 @@ def test_as_the_last_oncoming_robot_nears_the_mouth_it_steps_up_beside_it() -> N
     assert memory.priority.sigma.get("corridor") == 2  # it kept its turn
 
 
-def test_when_the_wait_ends_it_heads_for_the_lane_first() -> None:
+def _wait_ended() -> tuple[Observation, Memory, tuple[float, float], RobotState]:
+    """r1 stood aside for r0 for 4 s; r0 has now come out and driven off east, out of the conflict
+    set, and one cycle has run since: the observation, memory, the hold's lane point and r0."""
     coming = RobotState("r0", Pose(0.0, 0.0, EAST), Twist(1.0, 0.0, 0.0), SPEC.footprint, 2.0, stamp=0.0)
     obs, memory = _waiting_at_the_east_mouth([coming])
     obs, memory, _ = _run(obs, memory, 160)
     lane = memory.priority.hold.lane
-    # r0 has come out and driven off east, out of the conflict set: the wait is over
     gone = RobotState("r0", Pose(7.5, -1.0, EAST), Twist(), SPEC.footprint, 2.0, stamp=obs.t)
-    obs = replace(obs, others=(gone,))
-    obs, memory, _ = _run(obs, memory, 1)
+    obs, memory, _ = _run(replace(obs, others=(gone,)), memory, 1)
+    return obs, memory, lane, gone
+
+
+def test_when_the_wait_ends_it_heads_for_the_lane_first() -> None:
+    obs, memory, lane, _ = _wait_ended()
     assert memory.priority.hold is None
     x, y, until = memory.priority.rejoin
     assert (x, y) == pytest.approx(lane) and until > obs.t
@@ -230,13 +235,7 @@ def test_when_the_wait_ends_it_heads_for_the_lane_first() -> None:
 
 
 def test_with_another_robot_on_the_lane_point_it_goes_on_but_slowly() -> None:
-    coming = RobotState("r0", Pose(0.0, 0.0, EAST), Twist(1.0, 0.0, 0.0), SPEC.footprint, 2.0, stamp=0.0)
-    obs, memory = _waiting_at_the_east_mouth([coming])
-    obs, memory, _ = _run(obs, memory, 160)
-    lane = memory.priority.hold.lane
-    gone = RobotState("r0", Pose(7.5, -1.0, EAST), Twist(), SPEC.footprint, 2.0, stamp=obs.t)
-    obs = replace(obs, others=(gone,))
-    obs, memory, _ = _run(obs, memory, 1)  # the wait is over: the leg to the lane point begins
+    obs, memory, lane, gone = _wait_ended()  # the leg to the lane point has begun
     until = memory.priority.rejoin[2]
     # a third robot now stands on the lane point: the robot no longer heads there ...
     there = RobotState("r2", Pose(lane[0], lane[1], WEST), Twist(), SPEC.footprint, 2.0, stamp=obs.t)
