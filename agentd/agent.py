@@ -280,7 +280,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     pts = to_body(now_map, own.pose.x, own.pose.y, th) if len(now_map) else np.zeros((0, 2))
     pred = to_body(pred_map, own.pose.x, own.pose.y, th) if len(pred_map) else np.zeros((0, 2))
     near = Near.of(pts, pred)
-    if hold is not None and math.hypot(target_map[0] - pos[0], target_map[1] - pos[1]) <= hold.tol:
+    if hold is not None and hold.reached(pos):
         # there: face the lane (staying in the conflict set, ready for its turn), where it is free
         lane = hold.lane
         face = wrap_angle(math.atan2(lane[1] - pos[1], lane[0] - pos[0]) - th)

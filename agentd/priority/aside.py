@@ -69,10 +69,11 @@ class Hold:
     lane: tuple[float, float]
     ready: bool = False
 
-    @property
-    def tol(self) -> float:
-        """Within this distance (m) of :attr:`spot` the robot is there."""
-        return READY_TOL if self.ready else HOLD_TOL
+    def reached(self, xy) -> bool:
+        """True when a robot at ``xy`` (m) is at :attr:`spot`: within ``READY_TOL`` of a step-up
+        spot, ``HOLD_TOL`` of another."""
+        tol = READY_TOL if self.ready else HOLD_TOL
+        return math.hypot(float(xy[0]) - self.spot[0], float(xy[1]) - self.spot[1]) <= tol
 
     @classmethod
     def at(cls, zone: str, entry: np.ndarray, inward: float, spot: np.ndarray) -> Hold:
@@ -116,10 +117,10 @@ def oncoming_ahead(conflict: Conflict, fleet: Fleet, me: int, direction: float) 
 
 
 def about_out(hold: Hold, xy: np.ndarray) -> bool:
-    """True when every robot at ``xy`` (k, 2; k ≥ 1), which ``hold`` waits for, is within
-    ``READY_DIST`` of the mouth along the way in: the last of the oncoming flow is coming out."""
+    """True when the robot at ``xy`` (m), the last one ``hold`` waits for, is within ``READY_DIST``
+    of the mouth along the way in: it is about to come out."""
     u = np.array([math.cos(hold.inward), math.sin(hold.inward)])
-    return bool(xy.size) and float(np.max((xy - np.asarray(hold.entry)) @ u)) <= READY_DIST
+    return float((np.asarray(xy) - np.asarray(hold.entry)) @ u) <= READY_DIST
 
 
 def ready_spot(hold: Hold, room: float) -> np.ndarray:

@@ -60,7 +60,7 @@ class PriorityMemory:
     (see :func:`_own_as_seen`); ``hold``: where it stands aside for an oncoming flow, if it does
     (see ``agentd.priority.aside``); ``rejoin``: the point (x, y m) on the lane it heads for
     after standing aside, and until when (s); ``slow_until``: until when (s) it keeps to the
-    stand-aside speed after that (see :func:`_slow_until`)."""
+    stand-aside speed after that (see :func:`_rejoin`)."""
 
     last_own: RobotState | None = None
     published: tuple[RobotState, ...] = ()  # own states as published (stamped), oldest first
@@ -192,14 +192,13 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
         sigma[z.name] = conflict.order.index(0) + 1
         if len(conflict.order) >= 2:
             caps[z.name] = policy(conflict, fleet, 0, pcfg.headway_s)
-    hold, rejoin = None, None
+    hold, rejoin, slow_until = None, None, -math.inf
     if memory.plan is not None and not memory.arrived:
         hold = _stand_aside(obs, memory, prev.hold, fleet, found, pcfg.speed_policy, reach)
-        rejoin = _rejoin(obs, prev, hold)
+        rejoin, slow_until = _rejoin(obs, prev, hold)
     if hold is not None:
         caps[hold.zone] = HOLD_SPEED  # moving aside (or waiting there) instead of to the stop line
     cap = min(caps.values(), default=math.inf)
-    slow_until = _slow_until(obs, prev, rejoin)
     if obs.t < slow_until:  # slowly back to the lane, to turn into it there (it is one lane wide)
         cap = min(cap, HOLD_SPEED)
     return cap, PriorityMemory(
@@ -218,38 +217,28 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     )
 
 
-def _rejoin(obs: Observation, prev: PriorityMemory, hold: Hold | None) -> tuple[float, float, float] | None:
-    """The lane point this robot heads for now that its wait beside a mouth has ended, if any: set
-    when the wait ends, kept for ``REJOIN_S`` until the robot is there (or another robot is)."""
-    if hold is not None:
-        return None
-    if prev.hold is not None:
+def _rejoin(
+    obs: Observation, prev: PriorityMemory, hold: Hold | None
+) -> tuple[tuple[float, float, float] | None, float]:
+    """The lane point this robot heads for now that its wait beside a mouth has ended, if any (set
+    when the wait ends, kept for ``REJOIN_S`` until the robot is there or another robot is), and
+    until when (s) it keeps to ``HOLD_SPEED``: the leg's end, even once it no longer heads for the
+    point because another robot stands there. From beside the mouth straight at it, at full speed,
+    a robot swung into the one-lane corridor 25° off its axis and touched the wall at 0.7 m/s
+    (hallway 5, trial 4). Once there, it goes on at full speed."""
+    if hold is None and prev.hold is not None:
         x, y = prev.hold.lane
-        return x, y, obs.t + REJOIN_S
-    if prev.rejoin is None or obs.t >= prev.rejoin[2]:
-        return None
-    x, y, _ = prev.rejoin
+        return (x, y, obs.t + REJOIN_S), obs.t + REJOIN_S
+    if prev.rejoin is None:
+        return None, prev.slow_until
+    x, y, until = prev.rejoin
     own = obs.own.pose
     if math.hypot(x - own.x, y - own.y) <= HOLD_TOL:
-        return None
+        return None, -math.inf
     others = np.array([(o.pose.x, o.pose.y) for o in obs.others], dtype=float).reshape(-1, 2)
-    if taken(np.array([x, y]), others):
-        return None
-    return prev.rejoin
-
-
-def _slow_until(obs: Observation, prev: PriorityMemory, rejoin: tuple[float, float, float] | None) -> float:
-    """Until when (s) this robot, back on its way from beside a mouth, keeps to ``HOLD_SPEED``:
-    ``REJOIN_S`` from the end of its wait, even once it no longer heads for the lane point (another
-    robot stands there). From beside the mouth straight at it, at full speed, a robot swung into the
-    one-lane corridor 25° off its axis and touched the wall at 0.7 m/s (hallway 5, trial 4)."""
-    if rejoin is not None:
-        return rejoin[2]
-    if prev.rejoin is not None:  # the leg ended this cycle: there (done), timed out or the point taken
-        own = obs.own.pose
-        there = math.hypot(prev.rejoin[0] - own.x, prev.rejoin[1] - own.y) <= HOLD_TOL
-        return -math.inf if there else prev.rejoin[2]
-    return prev.slow_until
+    if hold is not None or obs.t >= until or taken(np.array([x, y]), others):
+        return None, until
+    return prev.rejoin, until
 
 
 def _stand_aside(
@@ -294,8 +283,8 @@ def _stand_aside(
         if not coming:
             return None
         entry = np.array(prev.entry)
-        at_spot = math.hypot(here[0] - prev.spot[0], here[1] - prev.spot[1]) <= prev.tol
-        if not prev.ready and at_spot and len(coming) == 1 and about_out(prev, fleet.xy[coming]):
+        last_out = len(coming) == 1 and about_out(prev, fleet.xy[coming[0]])
+        if not prev.ready and prev.reached(here) and last_out:
             step_up = ready_spot(prev, room)
             if not taken(step_up, others) and free(entry)(step_up):
                 return prev.moved_to(step_up, ready=True)
