@@ -92,3 +92,25 @@ def test_real_plans_that_double_back_are_shortened() -> None:
         assert length(out) < length(plan) - 0.5, name
         assert np.allclose(out[0], plan[0])
         assert np.allclose(out[-1], plan[-1])
+
+
+def test_shortcut_start_joins_a_goal_close_by_however_long_the_plan_to_it() -> None:
+    # just past its goal, a robot's new plan runs back 4 m to the door node and out again
+    path = np.array([[3.3, 4.4], [2.0, 0.0], [1.2, 4.7], [2.55, 4.95]])
+    assert shortcut_start(path, NO_WALLS, 0.35, max_len=3.0).tolist() == [[3.3, 4.4], [2.55, 4.95]]
+    # not through a wall
+    wall = np.array([[x, 4.7] for x in np.linspace(2.0, 3.8, 40)])
+    assert shortcut_start(path, _near(wall), 0.35, max_len=3.0).tolist() == path.tolist()
+
+
+def test_a_robot_replanning_just_past_its_goal_is_not_sent_back_to_the_door() -> None:
+    """doorway 10, trial 13: r8 overshot its goal (2.55, 4.95) and replanned from (3.5, 4.4); the
+    plan went back to the door's node (2, 0), so r8 joined the door's conflict heading in, stood
+    aside there for the robots still coming out and blocked them: a deadlock ending."""
+    from agentd.sim.runner import _world
+
+    w = _world("doorway")
+    plan = w.graph.plan(np.array([3.47, 4.4]), np.array([2.55, 4.95]))
+    assert np.hypot(*(plan - [2.0, 0.0]).T).min() < 0.5  # the graph's plan does go by the door
+    out = shortcut_start(plan, lambda c, r: w.cloud.near(float(c[0]), float(c[1]), r), 0.35)
+    assert out.tolist() == [[3.47, 4.4], [2.55, 4.95]]

@@ -126,16 +126,20 @@ def shortcut_start(
     itself; the carrot then jumps between the leg back and the leg on, and the robot turns back
     and forth on the spot. The start is joined instead to the farthest vertex such that the
     vertices skipped lie within ``max_len`` m of path length from the start and the straight
-    corridor of ``half_width`` (m) to it is free of walls. ``walls_near(centre, radius)`` returns the
-    wall points (map frame) within ``radius`` m of ``centre``. Returns ``path`` unchanged when no
-    vertex can be skipped."""
+    corridor of ``half_width`` (m) to it is free of walls. A vertex within ``max_len`` m of the
+    start in a straight line may be joined too, however long the plan to it: a robot replanning
+    just past its goal gets a plan back to the nearest graph node, which may be a door several
+    metres behind it, and on to the goal; it would drive back to that door (and queue there).
+    ``walls_near(centre, radius)`` returns the wall points (map frame) within ``radius`` m of
+    ``centre``. Returns ``path`` unchanged when no vertex can be skipped."""
     if len(path) < 3:
         return path
     along = np.cumsum(np.hypot(*np.diff(path, axis=0).T))
+    straight = np.hypot(*(path - path[0]).T)
     best = 1
     for k in range(2, len(path)):
-        if along[k - 2] > max_len:
-            break
+        if along[k - 2] > max_len and straight[k] > max_len:
+            continue
         a, b = path[0], path[k]
         reach = 0.5 * float(np.hypot(*(b - a))) + half_width
         if segment_clear(a, b, walls_near(0.5 * (a + b), reach), half_width):
