@@ -260,6 +260,21 @@ def test_a_robot_with_no_oncoming_robot_does_not_stand_aside() -> None:
     assert "stand-aside" not in statuses
 
 
+def test_a_robot_does_not_stand_aside_for_one_already_out_of_the_mouth() -> None:
+    # doorway-swap 3, trial 22: r1 reaches the east mouth as r0, coming east, has just come out
+    # beside it; r0 is still in the conflict set (last cycle's member, within the exit band)
+    def hold_with_r0_at(x: float):
+        r0 = RobotState("r0", Pose(x, 0.3, EAST), Twist(0.5, 0.0, 0.0), SPEC.footprint, 2.0, stamp=0.0)
+        obs, _ = _waiting_at_the_east_mouth([r0])
+        prio = PriorityMemory(members={"corridor": frozenset({"r0", "r1"})}, committed={"corridor": ("r0",)})
+        _, memory = decide(obs, Memory(priority=prio))
+        assert memory.priority.sigma.get("corridor") == 2  # r0's turn first: r1 waits for it
+        return memory.priority.hold
+
+    assert hold_with_r0_at(4.9) is not None  # still 0.1 m inside: r1 moves out of its way
+    assert hold_with_r0_at(5.05) is None  # out: nothing to stand aside for, r1 waits where it is
+
+
 # ------------------------------------------------------------------------------ episodes
 
 

@@ -116,6 +116,15 @@ def oncoming_ahead(conflict: Conflict, fleet: Fleet, me: int, direction: float) 
     return bool(oncoming(conflict, fleet, me, direction))
 
 
+def still_to_come(entry: np.ndarray, inward: float, xy: np.ndarray) -> bool:
+    """True when a robot at ``xy`` (m) is still in the passage beyond the mouth ``entry`` along the
+    way in ``inward`` (rad): not yet out. One already out beside the mouth is not waited for beside
+    it (doorway-swap 3, trial 22: a robot at the mouth turned about toward its spot for one that
+    had just come out, lost the hold as that one left, and turned back: 2.5 s on the spot)."""
+    u = np.array([math.cos(inward), math.sin(inward)])
+    return float((np.asarray(xy) - np.asarray(entry)) @ u) > 0.0
+
+
 def about_out(hold: Hold, xy: np.ndarray) -> bool:
     """True when the robot at ``xy`` (m), the last one ``hold`` waits for, is within ``READY_DIST``
     of the mouth along the way in: it is about to come out."""

@@ -31,9 +31,9 @@ from agentd.priority.aside import (
     choose_spot,
     entry_of,
     oncoming,
-    oncoming_ahead,
     ready_spot,
     spots,
+    still_to_come,
     taken,
 )
 from agentd.priority.conflict import EXIT_DIST, MAX_PREDICT_S, Fleet, Track, smooth
@@ -306,7 +306,7 @@ def _stand_aside(
         if entry is None:
             continue
         point, inward = entry
-        if not oncoming_ahead(conflict, fleet, 0, inward):
+        if not any(still_to_come(point, inward, fleet.xy[j]) for j in oncoming(conflict, fleet, 0, inward)):
             continue
         spot = choose_spot(spots(point, inward, side), here, others, free(point))
         if spot is None:
