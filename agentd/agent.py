@@ -358,7 +358,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     return Command(v_cmd, 0.0, v_cmd * c), replace(memory, status="goto", last_curvature=c)
 
 
-SHORTCUT_LEN = 3.0  # m: a new plan's vertices this close (along it) to its start may be skipped
+SHORTCUT_LEN = 3.0  # m: a new plan's vertices this close to its start (along it, or straight) may be skipped
 HOLD_FACE_TOL = math.radians(15.0)  # rad: standing aside, a robot turns to face the lane to this
 HOLD_FOV_DEG = 20.0  # deg: going to a holding spot or the lane point, it turns in place beyond this
 TURN_CREEP = 0.3  # m/s: a robot may always go this fast while its yaw rate catches up with an arc

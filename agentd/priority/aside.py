@@ -8,7 +8,8 @@ a robot waits **beside the mouth, out of the exit lane**: at a holding spot a li
 the zone's edge and offset sideways by the two robots' half widths plus a clearance. When the
 one robot it still waits for is about to come out (within ``READY_DIST`` of the mouth), it *steps up*
 beside the mouth (:func:`ready_spot`), still out of the exit lane, so that it can follow that
-robot in as soon as it is out.
+robot in as soon as it is out. Nobody stands aside for a robot already out of the mouth
+(:func:`still_to_come`): it is beside the waiting robot, not in its way.
 
 Everything here is a private choice of the waiting robot (where it waits), made from what it
 observes; σ is not changed by it. The choice is sticky (:class:`Hold`) so that a robot turning
