@@ -117,20 +117,26 @@ def oncoming_ahead(conflict: Conflict, fleet: Fleet, me: int, direction: float) 
     return bool(oncoming(conflict, fleet, me, direction))
 
 
+def depth_in(entry, inward: float, xy) -> float:
+    """How far (m) a robot at ``xy`` is beyond the mouth ``entry`` along the way in ``inward``
+    (rad): positive inside the passage, negative out on this side."""
+    return math.cos(inward) * (float(xy[0]) - float(entry[0])) + math.sin(inward) * (
+        float(xy[1]) - float(entry[1])
+    )
+
+
 def still_to_come(entry: np.ndarray, inward: float, xy: np.ndarray) -> bool:
     """True when a robot at ``xy`` (m) is still in the passage beyond the mouth ``entry`` along the
     way in ``inward`` (rad): not yet out. One already out beside the mouth is not waited for beside
     it (doorway-swap 3, trial 22: a robot at the mouth turned about toward its spot for one that
     had just come out, lost the hold as that one left, and turned back: 2.5 s on the spot)."""
-    u = np.array([math.cos(inward), math.sin(inward)])
-    return float((np.asarray(xy) - np.asarray(entry)) @ u) > 0.0
+    return depth_in(entry, inward, xy) > 0.0
 
 
 def about_out(hold: Hold, xy: np.ndarray) -> bool:
     """True when the robot at ``xy`` (m), the last one ``hold`` waits for, is within ``READY_DIST``
     of the mouth along the way in: it is about to come out."""
-    u = np.array([math.cos(hold.inward), math.sin(hold.inward)])
-    return float((np.asarray(xy) - np.asarray(hold.entry)) @ u) <= READY_DIST
+    return depth_in(hold.entry, hold.inward, xy) <= READY_DIST
 
 
 def ready_spot(hold: Hold, room: float) -> np.ndarray:
