@@ -33,7 +33,7 @@ from agentd.core.config import RobotConfig
 from agentd.core.geometry import advance_pose, boxes_near, to_body, wrap_angle
 from agentd.core.types import Command, Footprint, KinematicModel, Limits, Pose, RobotState
 from agentd.planner.arcs import Body, rollout, sample_curvatures
-from agentd.planner.carrot import carrot, closest_segment, shortcut_start, visible_carrot
+from agentd.planner.carrot import carrot, closest_segment, lineup_carrot, shortcut_start, visible_carrot
 from agentd.planner.critics import score
 from agentd.planner.obstacles import WallCloud, robots_points
 from agentd.planner.speed import stopping_distance, time_optimal_speed
@@ -242,6 +242,8 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         except ValueError:  # NoPathError is a MapError is a ValueError
             return _stop_command(obs), replace(memory, plan=None, plan_goal=goal, status="no-path")
         hw = spec.footprint.half_width + pcfg.obstacle_margin
+        if not spec.can_turn_in_place:  # a car keeps the vertex that lines it up with a tight gap
+            hw += LINEUP_SLACK
         cloud = obs.world.cloud
         plan = shortcut_start(plan, lambda c, r: cloud.near(float(c[0]), float(c[1]), r), hw, SHORTCUT_LEN)
         plan.setflags(write=False)
@@ -253,10 +255,20 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         hw = spec.footprint.half_width + pcfg.obstacle_margin
         walls_near = obs.world.cloud.near(own.pose.x, own.pose.y, pcfg.carrot_dist + hw)
         target_map = visible_carrot(plan, pos, target_map, progress, walls_near, hw)
+    lineup_cap = math.inf
+    if not spec.can_turn_in_place:
+        hw = spec.footprint.half_width + pcfg.obstacle_margin + LINEUP_SLACK
+        cloud = obs.world.cloud
+        near_walls = lambda c, r: cloud.near(float(c[0]), float(c[1]), r)  # noqa: E731
+        lined = lineup_carrot(plan, pos, progress, near_walls, hw, LINEUP_AHEAD, LINEUP_HORIZON)
+        if lined is not None:
+            target_map = lined
+            lineup_cap = LINEUP_SPEED
     memory = replace(memory, plan=plan, plan_goal=goal, progress=progress)
 
     # 3. top level: speed cap from the priority policy
     cap, prio = PLANNERS[spec.planner](obs, memory)
+    cap = min(cap, lineup_cap)
     memory = replace(memory, priority=prio)
     hold = getattr(prio, "hold", None)
     rejoin = getattr(prio, "rejoin", None)
@@ -361,6 +373,10 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
 SHORTCUT_LEN = 3.0  # m: a new plan's vertices this close to its start (along it, or straight) may be skipped
 HOLD_FACE_TOL = math.radians(15.0)  # rad: standing aside, a robot turns to face the lane to this
 HOLD_FOV_DEG = 20.0  # deg: going to a holding spot or the lane point, it turns in place beyond this
+LINEUP_SLACK = 0.15  # m: a car lines up with a plan segment whose walls come this close beyond its margin
+LINEUP_AHEAD = 1.0  # m: the look-ahead along that segment's axis while lining up
+LINEUP_SPEED = 1.0  # m/s: how fast a car may go while lining up
+LINEUP_HORIZON = 2.5  # m of plan: how far ahead a car looks for a segment to line up with
 TURN_CREEP = 0.3  # m/s: a robot may always go this fast while its yaw rate catches up with an arc
 
 

@@ -308,6 +308,11 @@ def back_off(
         if clear is not None:
             return (clear, replace(memory, status="clear-to-turn")), memory
     rear = rear_free(near.both, spec, margin)
+    if rear < 0.15 and not spec.can_turn_in_place:
+        # the margin is soft (as for the arcs): a point beside the margin band's rear corner, not
+        # behind the physical body, must not pin a car that can only back out (doorway-lab trial 9:
+        # a car nose-on to the wall beside the gap, 0.06 m inflated but 0.39 m physically free)
+        rear = rear_free(near.both, spec, 0.0)
     if (rear >= 0.15 and own.twist.vx <= 1e-9) or (memory.backup_until > obs.t and rear >= 0.1):
         backup_s = BACKUP_S if spec.can_turn_in_place else 2.5 * BACKUP_S
         until = memory.backup_until if memory.backup_until > obs.t else obs.t + backup_s

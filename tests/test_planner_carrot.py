@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from agentd.planner.carrot import carrot, closest_segment, shortcut_start
+from agentd.planner.carrot import carrot, closest_segment, lineup_carrot, point_along, shortcut_start
 
 PATH = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0]])
 
@@ -114,3 +114,64 @@ def test_a_robot_replanning_just_past_its_goal_is_not_sent_back_to_the_door() ->
     assert np.hypot(*(plan - [2.0, 0.0]).T).min() < 0.5  # the graph's plan does go by the door
     out = shortcut_start(plan, lambda c, r: w.cloud.near(float(c[0]), float(c[1]), r), 0.35)
     assert out.tolist() == [[3.47, 4.4], [2.55, 4.95]]
+
+
+# a thin wall at x = 0 with a 0.5 m gap at |y| < 0.25 (doorway-lab), sampled every 2 cm
+GAP_WALL = np.array([[0.0, y] for y in np.arange(-1.5, 1.51, 0.02) if abs(y) >= 0.25])
+GAP_PLAN = np.array([[-1.45, 1.07], [-0.5, 0.0], [0.35, 0.0], [1.2, -0.85]])
+
+
+def test_point_along_walks_the_path() -> None:
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]])
+    assert point_along(path, 0.5).tolist() == [0.5, 0.0]
+    assert point_along(path, 2.0).tolist() == [1.0, 1.0]
+    assert point_along(path, 9.0).tolist() == [1.0, 2.0]
+
+
+def test_lineup_carrot_lies_on_the_axis_of_the_tight_segment() -> None:
+    near = _near(GAP_WALL)
+    # off the axis, before the gap: the carrot is on the line y = 0, 1 m beyond the projection
+    p = np.array([-1.2, 0.6])
+    got = lineup_carrot(GAP_PLAN, p, 0, near, 0.35, 1.0, 2.5)
+    assert got is not None
+    assert got.tolist() == pytest.approx([-0.2, 0.0])
+    # the plain carrot there would cut the corner toward the gap at an angle
+    plain, _ = carrot(GAP_PLAN, p, 1.5)
+    assert abs(plain[1]) < 1e-9 and plain[0] > 0.0
+    # near the segment's end, the look-ahead goes on along the path beyond it
+    q = lineup_carrot(GAP_PLAN, np.array([0.0, 0.05]), 1, near, 0.35, 1.0, 2.5)
+    assert q is not None
+    beyond = np.array([0.35, 0.0]) + 0.65 * np.array([0.85, -0.85]) / np.hypot(0.85, 0.85)
+    assert q.tolist() == pytest.approx(beyond.tolist())
+    # past the segment, or with no wall near it, or too far ahead: none (the plain carrot applies)
+    assert lineup_carrot(GAP_PLAN, np.array([0.6, -0.2]), 2, near, 0.35, 1.0, 2.5) is None
+    assert lineup_carrot(GAP_PLAN, p, 0, NO_WALLS, 0.35, 1.0, 2.5) is None
+    assert lineup_carrot(GAP_PLAN, p, 0, near, 0.35, 1.0, 0.5) is None
+    # a gap with room to spare is not tight
+    assert lineup_carrot(GAP_PLAN, p, 0, near, 0.2, 1.0, 2.5) is None
+
+
+def test_a_car_keeps_the_vertex_that_lines_it_up_with_the_lab_gap() -> None:
+    """doorway-lab: a start 1.2 m off the gap's axis. With the car's slack (0.15 m beyond its
+    0.20 m half width and margin) the plan is not shortcut straight through the 0.5 m gap at 40°."""
+    from agentd.sim.runner import _world
+
+    w = _world("doorway-lab")
+    near = lambda c, r: w.cloud.near(float(c[0]), float(c[1]), r)  # noqa: E731
+    plan = w.graph.plan(np.array([-1.79, -0.22]), np.array([1.2, -0.85]))
+    car = shortcut_start(plan, near, 0.35)
+    assert np.hypot(*(car - [-0.5, 0.0]).T).min() < 0.05
+    target = lineup_carrot(car, np.array([-1.79, -0.22]), 0, near, 0.35, 1.0, 2.5)
+    assert target is not None and abs(target[1]) < 1e-9
+    # without the slack (the car's 0.20 m alone) the shortcut cuts straight through the gap
+    assert np.hypot(*(shortcut_start(plan, near, 0.2) - [-0.5, 0.0]).T).min() > 0.5
+    # decide() plans with the slack for a car
+    from agentd.agent import Memory, Observation, RobotSpec, decide
+    from agentd.core.config import load_robot_config
+    from agentd.core.types import Pose, RobotState, Twist
+
+    spec = RobotSpec("r0", load_robot_config("f110"), planner="only-local")
+    own = RobotState("r0", Pose(-1.79, -0.22, 0.1), Twist(), spec.footprint, spec.limits.max_speed)
+    _, mem = decide(Observation(0.0, own, (), (1.2, -0.85), spec, w, 0.025), Memory())
+    assert mem.plan is not None
+    assert np.hypot(*(mem.plan - [-0.5, 0.0]).T).min() < 0.05

@@ -147,3 +147,60 @@ def shortcut_start(
     if best == 1:
         return path
     return np.vstack((path[:1], path[best:]))
+
+
+def lineup_carrot(
+    path: np.ndarray,
+    p: np.ndarray,
+    from_segment: int,
+    walls_near: Callable[[np.ndarray, float], np.ndarray],
+    half_width: float,
+    lookahead: float,
+    horizon: float,
+) -> np.ndarray | None:
+    """The carrot on the axis of the next tight path segment, for a robot that cannot turn in place.
+
+    A segment is *tight* where its corridor of ``half_width`` (m) holds a wall point: a gap the
+    robot passes with little room to spare. A car must enter it lined up with the segment; pure
+    pursuit toward a carrot beyond the segment's start cuts the corner and brings the car to the
+    jamb at an angle, where it can neither go on nor turn (doorway-lab: a 0.40 m wide car, a 0.5 m
+    gap, a 0.6 m turning radius). So while the tight segment a–b starts within ``horizon`` m of
+    path length from the robot and the robot's projection onto its line has not passed b, the
+    carrot is the point ``lookahead`` m beyond that projection on the line (extended back before
+    a), or that far along the path where this passes b: the car tracks the axis, converging onto
+    it before the gap. ``walls_near`` as in :func:`shortcut_start`. Returns None when no tight
+    segment is near (use the plain carrot)."""
+    seg, proj, _ = closest_segment(path, p, from_segment)
+    run = 0.0
+    start = proj
+    for k in range(seg, len(path) - 1):
+        a, b = path[k], path[k + 1]
+        if k > seg:
+            run += float(np.hypot(*(a - start)))
+            start = a
+        if run > horizon:
+            return None
+        length = float(np.hypot(*(b - a)))
+        if length < 1e-9:
+            continue
+        walls = walls_near(0.5 * (a + b), 0.5 * length + half_width)
+        if segment_clear(a, b, walls, half_width):
+            continue
+        u = (b - a) / length
+        s = float((p - a) @ u)
+        if s >= length:
+            return None
+        if s + lookahead <= length:
+            return a + (s + lookahead) * u
+        return point_along(path[k + 1 :], s + lookahead - length)
+    return None
+
+
+def point_along(path: np.ndarray, dist: float) -> np.ndarray:
+    """The point ``dist`` m along ``path`` from its first vertex (its last vertex if shorter)."""
+    for a, b in itertools.pairwise(path):
+        d = float(np.hypot(*(b - a)))
+        if dist <= d:
+            return a + (dist / max(d, 1e-18)) * (b - a)
+        dist -= d
+    return path[-1].copy()
