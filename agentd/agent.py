@@ -75,6 +75,10 @@ class WorldModel:
         first = tuple(next(j for j, o in enumerate(self.zones) if o == z) for z in self.zones)
         object.__setattr__(self, "zone_first", first)
 
+    def walls_near(self, centre: np.ndarray, radius: float) -> np.ndarray:
+        """Wall points (K, 2) within ``radius`` m of ``centre`` (map frame, m)."""
+        return self.cloud.near(float(centre[0]), float(centre[1]), radius)
+
     @classmethod
     def from_map(cls, mapdata: Any, zones: tuple[Any, ...] = (), spacing: float = 0.05) -> WorldModel:
         return cls(
@@ -244,8 +248,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         hw = spec.footprint.half_width + pcfg.obstacle_margin
         if not spec.can_turn_in_place:  # a car keeps the vertex that lines it up with a tight gap
             hw += LINEUP_SLACK
-        cloud = obs.world.cloud
-        plan = shortcut_start(plan, lambda c, r: cloud.near(float(c[0]), float(c[1]), r), hw, SHORTCUT_LEN)
+        plan = shortcut_start(plan, obs.world.walls_near, hw, SHORTCUT_LEN)
         plan.setflags(write=False)
         progress = 0
 
@@ -258,9 +261,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     lineup_cap = math.inf
     if not spec.can_turn_in_place:
         hw = spec.footprint.half_width + pcfg.obstacle_margin + LINEUP_SLACK
-        cloud = obs.world.cloud
-        near_walls = lambda c, r: cloud.near(float(c[0]), float(c[1]), r)  # noqa: E731
-        lined = lineup_carrot(plan, pos, progress, near_walls, hw, LINEUP_AHEAD, LINEUP_HORIZON)
+        lined = lineup_carrot(plan, pos, progress, obs.world.walls_near, hw, LINEUP_AHEAD, LINEUP_HORIZON)
         if lined is not None:
             target_map = lined
             lineup_cap = LINEUP_SPEED

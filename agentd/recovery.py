@@ -295,7 +295,8 @@ def back_off(
     the way behind is free (0.15 m to start, 0.1 m to go on). A car backs off for 2.5 ×
     ``BACKUP_S`` with the wheels turned away from the carrot (a three-point turn), so that the next
     forward attempt faces the carrot better, where that curve is free (its front swings out: in a
-    gap it would swing into the jamb) and else straighter."""
+    gap it would swing into the jamb) and else straighter. A car whose inflated rear is blocked
+    judges the way behind on its physical footprint: it can only back out."""
     spec = obs.spec
     own = obs.own
     if not (memory.backup_until > obs.t or (pinned and max(own.twist.vx, 0.0) <= 0.05)):
