@@ -117,7 +117,7 @@ def oncoming_ahead(conflict: Conflict, fleet: Fleet, me: int, direction: float) 
     return bool(oncoming(conflict, fleet, me, direction))
 
 
-def depth_in(entry, inward: float, xy) -> float:
+def depth_in(entry: np.ndarray, inward: float, xy: np.ndarray) -> float:
     """How far (m) a robot at ``xy`` is beyond the mouth ``entry`` along the way in ``inward``
     (rad): positive inside the passage, negative out on this side."""
     return math.cos(inward) * (float(xy[0]) - float(entry[0])) + math.sin(inward) * (
