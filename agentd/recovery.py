@@ -295,9 +295,8 @@ def back_off(
     the way behind is free (0.15 m to start, 0.1 m to go on). A car backs off for 2.5 ×
     ``BACKUP_S`` with the wheels turned away from the carrot (a three-point turn), so that the next
     forward attempt faces the carrot better, where that curve is free (its front swings out: in a
-    gap it would swing into the jamb) and else straighter. A robot whose inflated rear is blocked
-    judges the way behind on its physical footprint: by then it can neither drive on nor turn, and
-    backing out is its only way."""
+    gap it would swing into the jamb) and else straighter. A car whose inflated rear is blocked
+    judges the way behind on its physical footprint: it can only back out."""
     spec = obs.spec
     own = obs.own
     if not (memory.backup_until > obs.t or (pinned and max(own.twist.vx, 0.0) <= 0.05)):
@@ -310,12 +309,10 @@ def back_off(
         if clear is not None:
             return (clear, replace(memory, status="clear-to-turn")), memory
     rear = rear_free(near.both, spec, margin)
-    if rear < 0.15:
-        # the margin is soft (as for the arcs): a point in the margin band beside or behind the
-        # rear, but not behind the physical body, must not pin a robot that has no other way out
-        # (doorway-lab trial 9: a car nose-on to the wall beside the gap, 0.06 m inflated but 0.39 m
-        # physically free; hallway 5, trial 5: a Jackal beside the mouth with another Jackal at its
-        # side, unable to turn, 0.08 m inflated behind it, each blocking the other for good)
+    if rear < 0.15 and not spec.can_turn_in_place:
+        # the margin is soft (as for the arcs): a point beside the margin band's rear corner, not
+        # behind the physical body, must not pin a car that can only back out (doorway-lab trial 9:
+        # a car nose-on to the wall beside the gap, 0.06 m inflated but 0.39 m physically free)
         rear = rear_free(near.both, spec, 0.0)
     if (rear >= 0.15 and own.twist.vx <= 1e-9) or (memory.backup_until > obs.t and rear >= 0.1):
         backup_s = BACKUP_S if spec.can_turn_in_place else 2.5 * BACKUP_S

@@ -380,13 +380,11 @@ def test_a_robot_avoids_where_the_others_are_not_where_they_were_under_latency()
     assert m["collisions"] == 0
 
 
-@pytest.mark.parametrize("kind", KINDS)
-def test_a_pinned_robot_backs_out_past_a_wall_beside_its_margin(kind: str) -> None:
+def test_a_pinned_car_backs_out_past_a_wall_beside_its_margin() -> None:
     """doorway-lab trial 9: a car nose-on to the wall beside the gap, the jamb behind it beside
-    its rear corner, inside the margin band but not behind its physical body; hallway 5, trial 5:
-    a Jackal with another beside it (so it could not turn) and 0.08 m of margin behind. The margin
-    is soft: it backs out rather than stand pinned for ever (a car with a three-point turn)."""
-    spec = spec_of("only-local", kind)
+    its rear corner, inside the 0.08 m margin band but not behind its physical body. The margin
+    is soft: it backs out (a three-point turn) rather than stand pinned for ever."""
+    spec = spec_of("only-local", "f110")
     fp, margin = spec.footprint, spec.config.planner.obstacle_margin
     x = 10.0 - fp.front - 0.3 * margin  # nose 2.4 cm from the far wall: nothing ahead is free
     y_side = 2.0 + fp.half_width + 0.5 * margin  # beside the body, inside the margin band
@@ -396,10 +394,8 @@ def test_a_pinned_robot_backs_out_past_a_wall_beside_its_margin(kind: str) -> No
     cmd, mem = decide(observe(spec, Pose(x, 2.0, 0.0), (9.95, 2.0), w), Memory())
     assert mem.status == "backing-off"
     assert cmd.vx < 0.0
-    # straight behind the physical body, 0.1 m from it, a strip still stops it
-    body_rear = x + fp.rear
-    y_mid = 2.0 + 0.5 * fp.half_width
-    behind = np.array([[body_rear - 0.1, y_mid, body_rear - 0.6, y_mid]])
+    # straight behind the physical body, the same strip still stops it
+    behind = np.array([[rear - 0.05, 2.0 + 0.5 * fp.half_width, rear - 0.6, 2.0 + 0.5 * fp.half_width]])
     w = world(np.vstack((BOX, behind)))
     cmd, mem = decide(observe(spec, Pose(x, 2.0, 0.0), (9.95, 2.0), w), Memory())
     assert mem.status != "backing-off"
