@@ -13,6 +13,8 @@ import math
 import numpy as np
 import pytest
 
+import agentd.priority.conflict as C
+from agentd.core.geometry import advance_pose
 from agentd.core.types import Footprint, Pose, RobotState, Twist
 from agentd.priority.conflict import EXIT_DIST, Fleet, progress_to_point, smooth, zone_view
 from agentd.priority.sigma import TIE_ENTER_S, conflict_order
@@ -106,6 +108,48 @@ def test_smooth_follows_motion_explained_by_the_twist_and_repeats_are_ignored() 
     # a jump the twist does not explain restarts the track at the observation
     _, (jumped,) = smooth(tracks, [rs("x", 9.0, 3.0, EAST, v=1.5, stamp=80 * 0.025)])
     assert (jumped.pose.x, jumped.pose.y) == (9.0, 3.0)
+
+
+def _two_observers(noise: float, steps: int = 400) -> tuple[np.ndarray, list]:
+    """Two observers filter their own noisy copies of a robot driving a curve that speeds up and
+    slows down; returns their estimates' distance apart (m) at every step and one track."""
+    rng = np.random.default_rng(5)
+    ta: dict = {}
+    tb: dict = {}
+    gaps = []
+    x = y = th = 0.0
+    v_prev = w_prev = 0.0
+    for k in range(steps):
+        t = k * 0.025
+        v, w = 1.0 + 0.8 * math.sin(0.7 * t), 0.6 * math.cos(0.3 * t)
+        if k:
+            x, y, th = advance_pose(x, y, th, 0.5 * (v + v_prev), 0.0, 0.5 * (w + w_prev), 0.025)
+        v_prev, w_prev = v, w
+        obs = []
+        for _ in range(2):
+            nx, ny = rng.normal(0.0, noise, 2) if noise else (0.0, 0.0)
+            obs.append(rs("x", x + nx, y + ny, th, v=v, w=w, stamp=t))
+        ta, (ea,) = smooth(ta, [obs[0]])
+        tb, (eb,) = smooth(tb, [obs[1]])
+        gaps.append(math.hypot(ea.pose.x - eb.pose.x, ea.pose.y - eb.pose.y))
+    return np.array(gaps), ta["x"]
+
+
+def test_smooth_lowers_its_gain_for_noisy_measurements_only(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The gain adapts to the measurements' scatter: exact observations of a robot that turns and
+    changes speed scatter by about a millimetre and keep the fixed gain (the filter is the same as
+    before); under 2 cm noise the gain falls to SMOOTH_GAIN_MIN, and two observers' estimates
+    lie much closer together than with the fixed gain."""
+    _, track = _two_observers(0.0)
+    assert track[9] < C.SMOOTH_SCATTER_M**2
+    adaptive, track = _two_observers(0.02)
+    assert track[9] > C.SMOOTH_SCATTER_M**2
+    monkeypatch.setattr(C, "SMOOTH_GAIN_MIN", C.SMOOTH_GAIN)  # the fixed-gain filter
+    fixed, _ = _two_observers(0.02)
+    late = slice(200, None)  # once the running mean of the first observations is over
+    rms_a = float(np.sqrt(np.mean(adaptive[late] ** 2)))
+    rms_f = float(np.sqrt(np.mean(fixed[late] ** 2)))
+    assert rms_a < 0.6 * rms_f, (rms_a, rms_f)
 
 
 def test_smooth_is_deterministic_on_identical_inputs() -> None:

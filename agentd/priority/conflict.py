@@ -43,8 +43,16 @@ EXIT_DIST = 0.25
 #: ... heading within heading_tol plus this (rad) of the zone.
 EXIT_HEADING = math.radians(10.0)
 #: Gain of the observation filter (:func:`smooth`): the weight of a new position/heading
-#: measurement against the estimate carried forward along the observed twist.
+#: measurement against the estimate carried forward along the observed twist ...
 SMOOTH_GAIN = 0.05
+#: ... while the measurements scatter about the prediction by at most this much (m, rms): beyond,
+#: the gain falls in proportion to the scatter, down to SMOOTH_GAIN_MIN (see :func:`smooth`) ...
+SMOOTH_SCATTER_M = 0.004
+SMOOTH_GAIN_MIN = 0.01
+#: ... the scatter being a running mean, with this gain, of the squared differences between each
+#: measured position and the one before it carried forward along the twists (estimate-free: what
+#: the measurement noise adds, not how far the estimate lags).
+SCATTER_GAIN = 0.05
 #: A measurement this far (m, rad) from the track's prediction restarts the track.
 SMOOTH_RESET_M = 0.3
 SMOOTH_RESET_RAD = 0.5
@@ -142,29 +150,52 @@ class ZoneView:
     member: np.ndarray  # (m,) bool
 
 
-#: One robot's filtered track: (stamp s, x m, y m, θ rad, vx, vy m/s, ω rad/s, n, ax m/s²) — the
-#: estimated pose at the stamp, the twist observed then, how many observations the track has taken
-#: and the filtered forward acceleration (for extrapolating to the reference time).
-Track = tuple[float, float, float, float, float, float, float, int, float]
+#: One robot's filtered track: (stamp s, x m, y m, θ rad, vx, vy m/s, ω rad/s, n, ax m/s², e² m²,
+#: mx m, my m, mθ rad) — the estimated pose at the stamp, the twist observed then, how many
+#: observations the track has taken, the filtered forward acceleration (for extrapolating to the
+#: reference time), the measurements' scatter (see ``SCATTER_GAIN``) and the last measured pose.
+Track = tuple[float, float, float, float, float, float, float, int, float, float, float, float, float]
+
+
+def _noise_gain(scatter: float, gain: float) -> float:
+    """The filter gain for measurements of this scatter (m², see ``SCATTER_GAIN``)."""
+    if scatter <= SMOOTH_SCATTER_M**2:
+        return gain
+    return max(SMOOTH_GAIN_MIN, gain * SMOOTH_SCATTER_M / math.sqrt(scatter))
 
 
 def smooth(
-    tracks: dict[str, Track], states: list[RobotState], gain: float = SMOOTH_GAIN
+    tracks: dict[str, Track], states: list[RobotState], gain: float = SMOOTH_GAIN, own: str | None = None
 ) -> tuple[dict[str, Track], list[RobotState]]:
     """Filter noisy observed poses over time: a complementary filter per robot.
 
     The estimate is carried from the previous observation's stamp to the new one along the mean of
     the two observed twists (trapezoidal: exact for constant acceleration), then moved toward the
-    observed pose by the gain max(``gain``, 1/n) after n observations (a running mean at first).
-    Independent position noise shrinks by about √(gain / (2 − gain)); a motion that the twists
-    explain is followed without lag, and a jump the twists do not explain (more than
-    ``SMOOTH_RESET_M`` or ``SMOOTH_RESET_RAD``) restarts the track. A repeated observation (same
-    stamp: a dropped message) leaves the track as it is. Every robot runs the same filter on what it
-    receives (and on its own published state), so under exact sensing all hold the same estimates.
+    observed pose by the gain max(g, 1/n) after n observations (a running mean at first).
+    Independent position noise shrinks by about √(g / (2 − g)); a motion that the twists
+    explain is followed without lag. The gain adapts to how noisy the measurements are, as a
+    steady-state Kalman gain does (∝ 1/σ of the measurement noise): g is ``gain`` while each
+    measurement lies within ``SMOOTH_SCATTER_M`` rms of the last one carried forward along the
+    twists, and falls in proportion beyond, to ``SMOOTH_GAIN_MIN``. Exact observations (only the
+    one-step model error, about a millimetre at most) are filtered as with a fixed ``gain``; 2 cm
+    noise gets the minimum, 5 times less noise than the fixed gain lets through. The noise left
+    decides how often observers rank two robots of nearly equal valuations differently (doorway,
+    10 robots, trials 0-9 under 2 cm noise: σ agreement 0.961 with the fixed gain, 0.983 with
+    0.01). The robot ``own`` (the one filtering, which measures itself exactly) filters its own
+    state with the median gain of its tracks of the others: the others filter it with the gain its
+    noise calls for, and the same gain gives the same lag, so that it judges itself where they
+    see it (with its exact-measurement gain it would lead them by up to a centimetre on a curve:
+    agreement 0.968 in the run above). A jump the
+    twists do not explain (more than ``SMOOTH_RESET_M`` or ``SMOOTH_RESET_RAD``) restarts the
+    track. A repeated observation (same stamp: a dropped message) leaves the track as it is. Every
+    robot runs the same filter on what it receives (and on its own published state), so under
+    exact sensing all hold the same estimates.
     Returns the new tracks (only of ``states``) and the states with their filtered poses.
     """
     new: dict[str, Track] = {}
     out: list[RobotState] = []
+    peers = [_noise_gain(tr[9], gain) for rid, tr in tracks.items() if rid != own and tr[7] > 1]
+    own_gain = float(np.median(peers)) if peers else None
     for st in states:
         p, tw = st.pose, st.twist
         tr = tracks.get(st.robot_id)
@@ -177,14 +208,22 @@ def smooth(
                 x, y, th = advance_pose(tr[1], tr[2], tr[3], vx, vy, w, st.stamp - tr[0])
                 ex, ey = p.x - x, p.y - y
                 eth = wrap_angle(p.theta - th)
-                if ex * ex + ey * ey <= SMOOTH_RESET_M**2 and abs(eth) <= SMOOTH_RESET_RAD:
+                e2 = ex * ex + ey * ey
+                if e2 <= SMOOTH_RESET_M**2 and abs(eth) <= SMOOTH_RESET_RAD:
                     n = min(tr[7] + 1, 1_000_000)
-                    g = max(gain, 1.0 / n)
+                    mx, my, _ = advance_pose(tr[10], tr[11], tr[12], vx, vy, w, st.stamp - tr[0])
+                    d2 = (p.x - mx) ** 2 + (p.y - my) ** 2
+                    scatter = tr[9] + max(SCATTER_GAIN, 1.0 / (n - 1)) * (d2 - tr[9])
+                    if st.robot_id == own and own_gain is not None:
+                        g = max(own_gain, 1.0 / n)
+                    else:
+                        g = max(_noise_gain(scatter, gain), 1.0 / n)
                     a_obs = min(max((tw.vx - tr[4]) / (st.stamp - tr[0]), -ACCEL_MAX), ACCEL_MAX)
                     ax = tr[8] + ACCEL_GAIN * (a_obs - tr[8])
-                    est = (st.stamp, x + g * ex, y + g * ey, th + g * eth, tw.vx, tw.vy, tw.omega, n, ax)
+                    pose_g = (x + g * ex, y + g * ey, th + g * eth)
+                    est = (st.stamp, *pose_g, tw.vx, tw.vy, tw.omega, n, ax, scatter, p.x, p.y, p.theta)
         if est is None:
-            est = (st.stamp, p.x, p.y, p.theta, tw.vx, tw.vy, tw.omega, 1, 0.0)
+            est = (st.stamp, p.x, p.y, p.theta, tw.vx, tw.vy, tw.omega, 1, 0.0, 0.0, p.x, p.y, p.theta)
         new[st.robot_id] = est
         same = est[1] == p.x and est[2] == p.y and est[3] == p.theta
         if not same:

@@ -139,7 +139,7 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
         own_last = replace(obs.own, stamp=obs.t)
     published = (*(p for p in prev.published if p.stamp > own_last.stamp - MAX_PREDICT_S), own_last)
     own_pub = _own_as_seen(published, obs)
-    tracks, states = smooth(prev.tracks, [own_pub, *obs.others])
+    tracks, states = smooth(prev.tracks, [own_pub, *obs.others], own=own_pub.robot_id)
     # zones on the path ahead, tracked from well before joining them so that the committed order
     # is known on arrival; and every zone this robot is near, since the others judge it by its pose.
     # "Near" reaches as far as the path ahead does: a robot that has passed a zone and turns about
