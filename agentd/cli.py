@@ -161,6 +161,13 @@ def run(
         Path | None,
         typer.Option(help="Draw the map and every robot's trajectory (first ≤ 9 trials) to this PNG."),
     ] = None,
+    queue_plot: Annotated[
+        Path | None,
+        typer.Option(
+            help="Draw the first trial over time to this PNG: each robot's distance to the nearest "
+            "conflict zone above its speed (who waits where, and the gaps between crossings)."
+        ),
+    ] = None,
     overrides: Annotated[
         list[str] | None,
         typer.Option("--set", help="Override a robot config value, e.g. --set planner.carrot_dist=1.5."),
@@ -179,10 +186,15 @@ def run(
         scenario, robots, trials, seed, planner, kind, speed_policy, overrides, time_limit, sensing
     )
 
+    if queue_plot is not None and not sc.zones:
+        raise typer.BadParameter(f"scenario {sc.name!r} has no conflict zones", param_hint="--queue-plot")
     label = f"{sc.name}: {spec.robots} robots × {spec.trials} trials ({spec.planner})"
     with typer.progressbar(length=spec.trials, label=label, file=sys.stderr) as bar:
         agg, per, recs = run_trials(
-            spec, jobs=jobs, keep_records=plot is not None, on_trial=lambda k, m: bar.update(1)
+            spec,
+            jobs=jobs,
+            keep_records=plot is not None or queue_plot is not None,
+            on_trial=lambda k, m: bar.update(1),
         )
 
     if plot is not None:
@@ -197,6 +209,16 @@ def run(
             titles=titles,
             suptitle=label,
             graph=sc.map_data().graph.edge_segments(),
+        )
+    if queue_plot is not None:
+        from agentd.sim.plot import plot_queue
+
+        first = per[0]
+        plot_queue(
+            recs[0],
+            queue_plot,
+            list(sc.zones),
+            title=f"{label}, trial {first['trial']}: {'ok' if first['success'] else 'FAIL'}",
         )
     out = {
         "scenario": sc.name,
@@ -219,6 +241,8 @@ def run(
         typer.echo(f"  {k:18s} {_fmt(agg.get(k))}")
     if plot is not None:
         typer.echo(f"  plot written to {plot}")
+    if queue_plot is not None:
+        typer.echo(f"  queue plot written to {queue_plot}")
 
 
 @maps_app.callback(invoke_without_command=True)

@@ -217,6 +217,14 @@ def test_run_plot_writes_a_png(tmp_path: Path) -> None:
     assert len(data) > 5_000  # a drawn map, not an empty canvas
 
 
+def test_run_queue_plot_writes_a_png(tmp_path: Path) -> None:
+    proc = cli(*SHORT_RUN, "--trials", "1", "--queue-plot", "q.png", cwd=tmp_path)
+    out = one_json_object(proc)
+    assert set(METRICS) <= set(out)
+    data = (tmp_path / "q.png").read_bytes()
+    assert data.startswith(PNG_MAGIC) and len(data) > 5_000
+
+
 def test_run_text_output_lists_the_metrics(tmp_path: Path) -> None:
     args = [a for a in SHORT_RUN if a != "--json"]
     proc = cli(*args, "--trials", "1", cwd=tmp_path)

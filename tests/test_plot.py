@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from agentd.core.types import Footprint
-from agentd.sim.plot import plot_episode, plot_episodes
+from agentd.sim.plot import plot_episode, plot_episodes, plot_queue, zone_distances
 from agentd.sim.record import EpisodeRecord
 
 DT = 0.025
@@ -81,3 +81,26 @@ def test_plot_episodes_grid(tmp_path: Path) -> None:
     assert img.shape[1] > one.shape[1]  # three columns wider than one
     with pytest.raises(ValueError):
         plot_episodes([], WALLS, tmp_path / "none.png")
+
+
+def test_zone_distances_are_zero_inside_and_euclidean_outside() -> None:
+    """The robots of _rec drive from x = -4 to x = 4 in 1 s; the zone is the band |x| ≤ 1."""
+    rec = _rec(n=3, steps=200)
+    zone = np.array([[-1.0, -5.0], [1.0, -5.0], [1.0, 5.0], [-1.0, 5.0]])
+    d = zone_distances(rec, [zone])
+    assert d.shape == (201, 3)
+    x = rec.poses[..., 0]
+    np.testing.assert_allclose(d, np.maximum(np.abs(x) - 1.0, 0.0), atol=1e-9)
+    assert (d[(np.abs(x) < 1.0)] == 0.0).all()
+    # two zones: the nearer counts; none: no distance at all
+    d2 = zone_distances(rec, [zone, zone + np.array([3.5, 0.0])])
+    assert (d2 <= d).all() and (d2 < d).any()
+    assert np.isinf(zone_distances(rec, [])).all()
+
+
+def test_plot_queue_writes_a_png_and_needs_a_zone(tmp_path: Path) -> None:
+    rec = _rec(n=4)
+    zone = np.array([[-1.0, -5.0], [1.0, -5.0], [1.0, 5.0], [-1.0, 5.0]])
+    _check_png(plot_queue(rec, tmp_path / "q.png", [zone], title="doorway, 4 robots"))
+    with pytest.raises(ValueError, match="no conflict zones"):
+        plot_queue(rec, tmp_path / "none.png", [])

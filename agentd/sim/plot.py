@@ -5,6 +5,9 @@ walls black, the navigation graph light grey, conflict zones translucent, each r
 trajectory in its own colour with a start marker (●), its goal (×) and its footprint rectangle at
 the start, the end and faintly every ~2 s, and every new contact (the events counted by the
 ``collisions`` metric) as a red marker. :func:`plot_episodes` overlays up to 9 trials in a grid.
+:func:`plot_queue` draws one episode over time: each robot's distance to the nearest conflict zone
+(:func:`zone_distances`) above its speed, so that the queue at a zone, who waits where and for how
+long and the gaps between successive crossings, can be read off.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.figure import Figure
+from matplotlib.path import Path as MplPath
 
 from agentd.sim.collision import footprint_polygons
 from agentd.sim.metrics import collision_events
@@ -223,4 +227,54 @@ def plot_episodes(
         draw_episode(ax, rec, walls, zones=zones, title=title, graph=graph, legend=idx == 0)
     if suptitle:
         fig.suptitle(suptitle)
+    return _save(fig, out_png)
+
+
+def zone_distances(rec: EpisodeRecord, zones: Any) -> np.ndarray:
+    """(T, N) distance (m) from every robot's base link to the nearest conflict zone at every
+    recorded step: 0 inside a zone, +inf when there are no zones. ``zones`` as for
+    :func:`plot_episode`."""
+    xy = np.asarray(rec.poses, dtype=float)[..., :2]
+    t_len, n = xy.shape[:2]
+    pts = xy.reshape(-1, 2)
+    best = np.full(len(pts), np.inf)
+    for _, poly in _zone_polygons(zones):
+        a = poly
+        e = np.roll(a, -1, axis=0) - a
+        len2 = np.maximum(np.einsum("pk,pk->p", e, e), 1e-18)
+        rel = pts[:, None, :] - a[None, :, :]
+        u = np.clip(np.einsum("mpk,pk->mp", rel, e) / len2, 0.0, 1.0)
+        d = np.hypot(*(rel - u[..., None] * e[None]).transpose(2, 0, 1)).min(axis=1)
+        inside = MplPath(poly).contains_points(pts)
+        best = np.minimum(best, np.where(inside, 0.0, d))
+    return best.reshape(t_len, n)
+
+
+def plot_queue(rec: EpisodeRecord, out_png: str | Path, zones: Any, title: str | None = None) -> Path:
+    """Plot one episode over time to ``out_png``: above, every robot's distance to the nearest
+    conflict zone (m; 0 while it is inside, :func:`zone_distances`), with a dot where it first
+    enters one; below, its speed (m/s). Flat stretches above are robots waiting at a stop line;
+    the dots are the crossings, so their spacing is the headway the zone is used at."""
+    dist = zone_distances(rec, zones)
+    if not np.isfinite(dist).any():
+        raise ValueError("no conflict zones to measure the queue against")
+    t = np.arange(dist.shape[0]) * rec.dt
+    speeds = np.asarray(rec.speeds, dtype=float)
+    colors = _robot_colors(rec.n_robots)
+    fig = _new_figure((8, 6))
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    for i, rid in enumerate(rec.robot_ids):
+        top.plot(t, dist[:, i], color=colors[i], lw=1.2, label=rid)
+        inside = np.flatnonzero(dist[:, i] == 0.0)
+        if inside.size:
+            top.plot(t[inside[0]], 0.0, "o", color=colors[i], ms=5, mec="white", mew=0.5)
+        bottom.plot(t, speeds[: len(t), i], color=colors[i], lw=0.9)
+    top.set_ylabel("distance to the zone (m)")
+    top.set_ylim(bottom=-0.1)
+    bottom.set_ylabel("speed (m/s)")
+    bottom.set_xlabel("t (s)")
+    if rec.n_robots <= MAX_LEGEND_ROBOTS:
+        top.legend(fontsize=6, ncol=5, loc="upper right", framealpha=0.7)
+    if title:
+        top.set_title(title, fontsize=9)
     return _save(fig, out_png)
