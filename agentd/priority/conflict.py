@@ -151,10 +151,15 @@ class ZoneView:
 
 
 #: One robot's filtered track: (stamp s, x m, y m, θ rad, vx, vy m/s, ω rad/s, n, ax m/s², e² m²,
-#: mx m, my m, mθ rad) — the estimated pose at the stamp, the twist observed then, how many
-#: observations the track has taken, the filtered forward acceleration (for extrapolating to the
-#: reference time), the measurements' scatter (see ``SCATTER_GAIN``) and the last measured pose.
-Track = tuple[float, float, float, float, float, float, float, int, float, float, float, float, float]
+#: mx m, my m, mθ rad, still s) — the estimated pose at the stamp, the twist observed then, how
+#: many observations the track has taken, the filtered forward acceleration (for extrapolating to
+#: the reference time), the measurements' scatter (see ``SCATTER_GAIN``), the last measured pose
+#: and since when the robot has been observed standing or creeping (below ``STILL_SPEED``; inf:
+#: faster).
+Track = tuple[float, float, float, float, float, float, float, int, float, float, float, float, float, float]
+#: A robot observed slower than this (m/s) is standing or creeping to a stop line (see the track's
+#: ``still``): a robot that is committed to a zone drives into it faster than this.
+STILL_SPEED = 0.3
 
 
 def _noise_gain(scatter: float, gain: float) -> float:
@@ -221,9 +226,14 @@ def smooth(
                     a_obs = min(max((tw.vx - tr[4]) / (st.stamp - tr[0]), -ACCEL_MAX), ACCEL_MAX)
                     ax = tr[8] + ACCEL_GAIN * (a_obs - tr[8])
                     pose_g = (x + g * ex, y + g * ey, th + g * eth)
-                    est = (st.stamp, *pose_g, tw.vx, tw.vy, tw.omega, n, ax, scatter, p.x, p.y, p.theta)
+                    still = math.inf
+                    if abs(tw.vx) < STILL_SPEED:
+                        still = min(tr[13], st.stamp)
+                    meas = (p.x, p.y, p.theta)
+                    est = (st.stamp, *pose_g, tw.vx, tw.vy, tw.omega, n, ax, scatter, *meas, still)
         if est is None:
-            est = (st.stamp, p.x, p.y, p.theta, tw.vx, tw.vy, tw.omega, 1, 0.0, 0.0, p.x, p.y, p.theta)
+            still = st.stamp if abs(tw.vx) < STILL_SPEED else math.inf
+            est = (st.stamp, p.x, p.y, p.theta, tw.vx, tw.vy, tw.omega, 1, 0.0, 0.0, p.x, p.y, p.theta, still)
         new[st.robot_id] = est
         same = est[1] == p.x and est[2] == p.y and est[3] == p.theta
         if not same:
