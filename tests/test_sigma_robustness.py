@@ -141,9 +141,9 @@ def test_smooth_lowers_its_gain_for_noisy_measurements_only(monkeypatch: pytest.
     before); under 2 cm noise the gain falls to SMOOTH_GAIN_MIN, and two observers' estimates
     lie much closer together than with the fixed gain."""
     _, track = _two_observers(0.0)
-    assert track[9] < C.SMOOTH_SCATTER_M**2
+    assert track.scatter < C.SMOOTH_SCATTER_M**2
     adaptive, track = _two_observers(0.02)
-    assert track[9] > C.SMOOTH_SCATTER_M**2
+    assert track.scatter > C.SMOOTH_SCATTER_M**2
     monkeypatch.setattr(C, "SMOOTH_GAIN_MIN", C.SMOOTH_GAIN)  # the fixed-gain filter
     fixed, _ = _two_observers(0.02)
     late = slice(200, None)  # once the running mean of the first observations is over

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -150,13 +151,25 @@ class ZoneView:
     member: np.ndarray  # (m,) bool
 
 
-#: One robot's filtered track: (stamp s, x m, y m, θ rad, vx, vy m/s, ω rad/s, n, ax m/s², e² m²,
-#: mx m, my m, mθ rad, still s) — the estimated pose at the stamp, the twist observed then, how
-#: many observations the track has taken, the filtered forward acceleration (for extrapolating to
-#: the reference time), the measurements' scatter (see ``SCATTER_GAIN``), the last measured pose
-#: and since when the robot has been observed standing or creeping (below ``STILL_SPEED``; inf:
-#: faster).
-Track = tuple[float, float, float, float, float, float, float, int, float, float, float, float, float, float]
+class Track(NamedTuple):
+    """One robot's filtered track (map frame, SI units)."""
+
+    stamp: float  # s, of the last observation
+    x: float  # m, the estimated pose at the stamp
+    y: float
+    theta: float  # rad
+    vx: float  # m/s, the twist observed at the stamp
+    vy: float
+    omega: float  # rad/s
+    n: int  # how many observations the track has taken
+    ax: float  # m/s², the filtered forward acceleration (to extrapolate to the reference time)
+    scatter: float  # m², the measurements' scatter (see SCATTER_GAIN)
+    mx: float  # m, the last measured pose
+    my: float
+    mtheta: float  # rad
+    still: float  # s, since when the robot is observed standing or creeping (inf: faster)
+
+
 #: A robot observed slower than this (m/s) is standing or creeping to a stop line (see the track's
 #: ``still``): a robot that is committed to a zone drives into it faster than this.
 STILL_SPEED = 0.3
@@ -190,54 +203,57 @@ def smooth(
     state with the median gain of its tracks of the others: the others filter it with the gain its
     noise calls for, and the same gain gives the same lag, so that it judges itself where they
     see it (with its exact-measurement gain it would lead them by up to a centimetre on a curve:
-    agreement 0.968 in the run above). A jump the
-    twists do not explain (more than ``SMOOTH_RESET_M`` or ``SMOOTH_RESET_RAD``) restarts the
-    track. A repeated observation (same stamp: a dropped message) leaves the track as it is. Every
-    robot runs the same filter on what it receives (and on its own published state), so under
-    exact sensing all hold the same estimates.
+    agreement 0.968 in the run above). The track also keeps since when the robot is observed
+    standing or creeping (``Track.still``), which ends a commitment (``agentd.priority.sigma``).
+    A jump the twists do not explain (more than ``SMOOTH_RESET_M`` or ``SMOOTH_RESET_RAD``)
+    restarts the track. A repeated observation (same stamp: a dropped message) leaves the track
+    as it is. Every robot runs the same filter on what it receives (and on its own published
+    state), so under exact sensing all hold the same estimates.
     Returns the new tracks (only of ``states``) and the states with their filtered poses.
     """
     new: dict[str, Track] = {}
     out: list[RobotState] = []
-    peers = [_noise_gain(tr[9], gain) for rid, tr in tracks.items() if rid != own and tr[7] > 1]
+    peers = [_noise_gain(tr.scatter, gain) for rid, tr in tracks.items() if rid != own and tr.n > 1]
     own_gain = float(np.median(peers)) if peers else None
     for st in states:
         p, tw = st.pose, st.twist
         tr = tracks.get(st.robot_id)
         est: Track | None = None
-        if tr is not None and not st.stale and 0.0 <= st.stamp - tr[0] <= TRACK_TIMEOUT_S:
-            if st.stamp == tr[0]:
+        if tr is not None and not st.stale and 0.0 <= st.stamp - tr.stamp <= TRACK_TIMEOUT_S:
+            if st.stamp == tr.stamp:
                 est = tr
             else:
-                vx, vy, w = 0.5 * (tr[4] + tw.vx), 0.5 * (tr[5] + tw.vy), 0.5 * (tr[6] + tw.omega)
-                x, y, th = advance_pose(tr[1], tr[2], tr[3], vx, vy, w, st.stamp - tr[0])
+                dt = st.stamp - tr.stamp
+                vx, vy, w = 0.5 * (tr.vx + tw.vx), 0.5 * (tr.vy + tw.vy), 0.5 * (tr.omega + tw.omega)
+                x, y, th = advance_pose(tr.x, tr.y, tr.theta, vx, vy, w, dt)
                 ex, ey = p.x - x, p.y - y
                 eth = wrap_angle(p.theta - th)
                 e2 = ex * ex + ey * ey
                 if e2 <= SMOOTH_RESET_M**2 and abs(eth) <= SMOOTH_RESET_RAD:
-                    n = min(tr[7] + 1, 1_000_000)
-                    mx, my, _ = advance_pose(tr[10], tr[11], tr[12], vx, vy, w, st.stamp - tr[0])
+                    n = min(tr.n + 1, 1_000_000)
+                    mx, my, _ = advance_pose(tr.mx, tr.my, tr.mtheta, vx, vy, w, dt)
                     d2 = (p.x - mx) ** 2 + (p.y - my) ** 2
-                    scatter = tr[9] + max(SCATTER_GAIN, 1.0 / (n - 1)) * (d2 - tr[9])
+                    scatter = tr.scatter + max(SCATTER_GAIN, 1.0 / (n - 1)) * (d2 - tr.scatter)
                     if st.robot_id == own and own_gain is not None:
                         g = max(own_gain, 1.0 / n)
                     else:
                         g = max(_noise_gain(scatter, gain), 1.0 / n)
-                    a_obs = min(max((tw.vx - tr[4]) / (st.stamp - tr[0]), -ACCEL_MAX), ACCEL_MAX)
-                    ax = tr[8] + ACCEL_GAIN * (a_obs - tr[8])
-                    pose_g = (x + g * ex, y + g * ey, th + g * eth)
-                    still = math.inf
-                    if abs(tw.vx) < STILL_SPEED:
-                        still = min(tr[13], st.stamp)
-                    meas = (p.x, p.y, p.theta)
-                    est = (st.stamp, *pose_g, tw.vx, tw.vy, tw.omega, n, ax, scatter, *meas, still)
+                    a_obs = min(max((tw.vx - tr.vx) / dt, -ACCEL_MAX), ACCEL_MAX)
+                    ax = tr.ax + ACCEL_GAIN * (a_obs - tr.ax)
+                    still = min(tr.still, st.stamp) if abs(tw.vx) < STILL_SPEED else math.inf
+                    est = Track(
+                        st.stamp, x + g * ex, y + g * ey, th + g * eth, tw.vx, tw.vy, tw.omega,
+                        n, ax, scatter, p.x, p.y, p.theta, still,
+                    )
         if est is None:
             still = st.stamp if abs(tw.vx) < STILL_SPEED else math.inf
-            est = (st.stamp, p.x, p.y, p.theta, tw.vx, tw.vy, tw.omega, 1, 0.0, 0.0, p.x, p.y, p.theta, still)
+            est = Track(
+                st.stamp, p.x, p.y, p.theta, tw.vx, tw.vy, tw.omega, 1, 0.0, 0.0, p.x, p.y, p.theta, still
+            )
         new[st.robot_id] = est
-        same = est[1] == p.x and est[2] == p.y and est[3] == p.theta
+        same = est.x == p.x and est.y == p.y and est.theta == p.theta
         if not same:
-            pose = type(p)(est[1], est[2], est[3])
+            pose = type(p)(est.x, est.y, est.theta)
             st = RobotState(st.robot_id, pose, tw, st.footprint, st.max_speed, st.stamp, st.stale)
         out.append(st)
     return new, out

@@ -158,7 +158,7 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     # everyone's state at one reference time, one control period ago: the age of this robot's
     # published state, so that under the nominal one-cycle network latency nothing is extrapolated
     t_ref = obs.t - obs.dt
-    fleet = Fleet.at(states, t_ref, accel=[tracks[st.robot_id][8] for st in states])
+    fleet = Fleet.at(states, t_ref, accel=[tracks[st.robot_id].ax for st in states])
     policy = get_speed_policy(pcfg.speed_policy)
     tol = math.radians(pcfg.heading_tol_deg)
     caps: dict[str, float] = {}
@@ -168,7 +168,7 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     committed: dict[str, tuple[str, ...]] = {}
     members: dict[str, frozenset[str]] = {}
     tied: dict[str, frozenset[frozenset[str]]] = {}
-    stalled = np.array([t_ref - tracks[st.robot_id][13] >= COMMIT_STALL_S for st in states], dtype=bool)
+    stalled = np.array([t_ref - tracks[st.robot_id].still >= COMMIT_STALL_S for st in states], dtype=bool)
     crowded = _zones_with_robots(world.zone_boxes[zones], fleet, pcfg.detect_dist + EXIT_DIST)
     for z in (world.zones[i] for i, ok in zip(zones, crowded, strict=True) if ok):
         conflict = conflict_order(
