@@ -203,23 +203,6 @@ def test_unable_to_stop_before_the_zone_is_committed() -> None:
     assert c.committed.tolist() == [True, False]
 
 
-def test_a_committed_robot_standing_outside_the_zone_is_no_longer_committed() -> None:
-    """Commitment is kept by memory (hysteresis); a robot observed standing for COMMIT_STALL_S
-    outside the zone has plainly stopped before it and loses it, so observers whose memories
-    differ agree again. Inside the zone it stays committed, standing or not."""
-    near = rs("a", 5.0, 4.0 - 0.1, NORTH, v=0.1)  # 0.1 m short of the zone, creeping
-    inside = rs("b", 4.5, 5.0, EAST, v=0.0)  # inside, standing
-    fleet = Fleet.of([near, inside])
-    c = conflict_order(ZONE, fleet, DETECT, TOL, ("a", "b"))
-    assert c is not None and c.committed.tolist() == [True, True]  # the hysteresis keeps a
-    stalled = np.array([True, True])
-    c = conflict_order(ZONE, fleet, DETECT, TOL, ("a", "b"), stalled=stalled)
-    assert c is not None and c.committed.tolist() == [False, True]
-    # a robot that just stopped there (not stalled yet) keeps its commitment
-    c = conflict_order(ZONE, fleet, DETECT, TOL, ("a", "b"), stalled=np.array([False, True]))
-    assert c is not None and c.committed.tolist() == [True, True]
-
-
 def test_robot_that_left_is_dropped_from_prev_committed() -> None:
     gone = rs("a", 7.0, 5.0, EAST, v=1.0)
     inside = rs("b", 5.2, 5.0, NORTH, v=0.5)

@@ -167,12 +167,8 @@ class Track(NamedTuple):
     mx: float  # m, the last measured pose
     my: float
     mtheta: float  # rad
-    still: float  # s, since when the robot is observed standing or creeping (inf: faster)
 
 
-#: A robot observed slower than this (m/s) is standing or creeping to a stop line (see the track's
-#: ``still``): a robot that is committed to a zone drives into it faster than this.
-STILL_SPEED = 0.3
 
 
 def _noise_gain(scatter: float, gain: float) -> float:
@@ -203,12 +199,10 @@ def smooth(
     state with the median gain of its tracks of the others: the others filter it with the gain its
     noise calls for, and the same gain gives the same lag, so that it judges itself where they
     see it (with its exact-measurement gain it would lead them by up to a centimetre on a curve:
-    agreement 0.968 in the run above). The track also keeps since when the robot is observed
-    standing or creeping (``Track.still``), which ends a commitment (``agentd.priority.sigma``).
-    A jump the twists do not explain (more than ``SMOOTH_RESET_M`` or ``SMOOTH_RESET_RAD``)
-    restarts the track. A repeated observation (same stamp: a dropped message) leaves the track
-    as it is. Every robot runs the same filter on what it receives (and on its own published
-    state), so under exact sensing all hold the same estimates.
+    agreement 0.968 in the run above). A jump the twists do not explain (more than
+    ``SMOOTH_RESET_M`` or ``SMOOTH_RESET_RAD``) restarts the track. A repeated observation (same
+    stamp: a dropped message) leaves the track as it is. Every robot runs the same filter on what it
+    receives (and on its own published state), so under exact sensing all hold the same estimates.
     Returns the new tracks (only of ``states``) and the states with their filtered poses.
     """
     new: dict[str, Track] = {}
@@ -240,16 +234,12 @@ def smooth(
                         g = max(_noise_gain(scatter, gain), 1.0 / n)
                     a_obs = min(max((tw.vx - tr.vx) / dt, -ACCEL_MAX), ACCEL_MAX)
                     ax = tr.ax + ACCEL_GAIN * (a_obs - tr.ax)
-                    still = min(tr.still, st.stamp) if abs(tw.vx) < STILL_SPEED else math.inf
                     est = Track(
                         st.stamp, x + g * ex, y + g * ey, th + g * eth, tw.vx, tw.vy, tw.omega,
-                        n, ax, scatter, p.x, p.y, p.theta, still,
+                        n, ax, scatter, p.x, p.y, p.theta,
                     )
         if est is None:
-            still = st.stamp if abs(tw.vx) < STILL_SPEED else math.inf
-            est = Track(
-                st.stamp, p.x, p.y, p.theta, tw.vx, tw.vy, tw.omega, 1, 0.0, 0.0, p.x, p.y, p.theta, still
-            )
+            est = Track(st.stamp, p.x, p.y, p.theta, tw.vx, tw.vy, tw.omega, 1, 0.0, 0.0, p.x, p.y, p.theta)
         new[st.robot_id] = est
         same = est.x == p.x and est.y == p.y and est.theta == p.theta
         if not same:

@@ -37,7 +37,7 @@ from agentd.priority.aside import (
     taken,
 )
 from agentd.priority.conflict import EXIT_DIST, MAX_PREDICT_S, Fleet, Track, smooth
-from agentd.priority.sigma import COMMIT_STALL_S, Conflict, conflict_order
+from agentd.priority.sigma import Conflict, conflict_order
 from agentd.priority.speed import get_speed_policy, zone_policy
 
 if TYPE_CHECKING:
@@ -168,7 +168,6 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     committed: dict[str, tuple[str, ...]] = {}
     members: dict[str, frozenset[str]] = {}
     tied: dict[str, frozenset[frozenset[str]]] = {}
-    stalled = np.array([t_ref - tracks[st.robot_id].still >= COMMIT_STALL_S for st in states], dtype=bool)
     crowded = _zones_with_robots(world.zone_boxes[zones], fleet, pcfg.detect_dist + EXIT_DIST)
     for z in (world.zones[i] for i, ok in zip(zones, crowded, strict=True) if ok):
         conflict = conflict_order(
@@ -179,7 +178,6 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
             prev.committed.get(z.name, ()),
             prev.members.get(z.name, ()),
             prev.tied.get(z.name, frozenset()),
-            stalled,
         )
         if conflict is None:
             continue

@@ -61,9 +61,6 @@ COMMIT_DECEL = 2.0
 COMMIT_SLACK = 0.05
 #: ... and a committed one stays committed until it is this much (m) farther off (hysteresis).
 COMMIT_HYST = 0.15
-#: A robot standing or creeping (``agentd.priority.conflict.STILL_SPEED``) this long (s) outside
-#: the zone is not committed to it, whatever it was: it has plainly stopped before the zone.
-COMMIT_STALL_S = 1.0
 #: Robots whose times to the conflict point differ by less than this (s) bid alike (see rank) ...
 TIE_ENTER_S = 0.05
 #: ... and stay tied until they differ by this much (s).
@@ -82,7 +79,6 @@ def conflict_order(
     prev_committed: tuple[str, ...] = (),
     prev_members: frozenset[str] | tuple[str, ...] = (),
     prev_tied: frozenset[frozenset[str]] = frozenset(),
-    stalled: np.ndarray | None = None,
 ) -> Conflict | None:
     """The turn order of the conflict set of ``zone``, or None when nobody is in it.
 
@@ -90,13 +86,7 @@ def conflict_order(
     keep that order, robots committed since join behind them by valuation, and the robots not yet
     committed follow, ranked by valuation. ``prev_members``: last cycle's conflict set (membership
     hysteresis, see ``agentd.priority.conflict``); ``prev_tied``: last cycle's tie groups
-    (see :func:`rank`). ``stalled`` (m,) bool: robots observed standing or creeping for
-    ``COMMIT_STALL_S`` or longer; outside the zone they are not committed. Commitment is the one
-    judgement a robot keeps by memory alone (the hysteresis), so observers that judged a robot's
-    commitment differently at the moment it came within its stopping distance (its distance within
-    their noise of it) would otherwise keep two different orders for as long as it waits there;
-    its speed is observed alike by all, and ends that (doorway 5 under noise, trial 15: one robot
-    held another committed for 185 cycles, each waiting for the other; 0.706 → 0.881 agreement).
+    (see :func:`rank`).
     """
     index = {rid: i for i, rid in enumerate(fleet.ids)}
     was = None
@@ -115,12 +105,11 @@ def conflict_order(
     # robots that saw it commit keep its old turn while one that starts watching it now does not
     # (doorway 10, trial 24: r5 backed off the jamb, r6 went through, r8 then joined: 0.957 agreement)
     forward = view.member & ~fleet.reversing
-    can_commit = np.ones(len(fleet.ids), dtype=bool) if stalled is None else view.inside | ~stalled
-    committed = forward & (view.inside | ((view.distance <= stop) & can_commit))
+    committed = forward & (view.inside | (view.distance <= stop))
     if prev_committed:
         was_c = np.zeros(len(fleet.ids), dtype=bool)
         was_c[[index[r] for r in prev_committed if r in index]] = True
-        committed |= forward & was_c & can_commit & (view.distance <= stop + COMMIT_HYST)
+        committed |= forward & was_c & (view.distance <= stop + COMMIT_HYST)
     kept = [index[r] for r in prev_committed if r in index and committed[index[r]]]
     kept_set = set(kept)
     new_committed = np.array([i for i in members if committed[i] and i not in kept_set], dtype=int)
