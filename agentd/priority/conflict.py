@@ -46,8 +46,8 @@ EXIT_HEADING = math.radians(10.0)
 #: Gain of the observation filter (:func:`smooth`): the weight of a new position/heading
 #: measurement against the estimate carried forward along the observed twist ...
 SMOOTH_GAIN = 0.05
-#: ... while the measurements scatter about the prediction by at most this much (m, rms): beyond,
-#: the gain falls in proportion to the scatter, down to SMOOTH_GAIN_MIN (see :func:`smooth`) ...
+#: ... while the measurements scatter by at most this much (m, rms; see SCATTER_GAIN): beyond, the
+#: gain falls in proportion to the scatter, down to SMOOTH_GAIN_MIN (see :func:`smooth`) ...
 SMOOTH_SCATTER_M = 0.004
 SMOOTH_GAIN_MIN = 0.01
 #: ... the scatter being a running mean, with this gain, of the squared differences between each
@@ -169,8 +169,6 @@ class Track(NamedTuple):
     mtheta: float  # rad
 
 
-
-
 def _noise_gain(scatter: float, gain: float) -> float:
     """The filter gain for measurements of this scatter (m², see ``SCATTER_GAIN``)."""
     if scatter <= SMOOTH_SCATTER_M**2:
@@ -198,11 +196,11 @@ def smooth(
     0.01). The robot ``own`` (the one filtering, which measures itself exactly) filters its own
     state with the median gain of its tracks of the others: the others filter it with the gain its
     noise calls for, and the same gain gives the same lag, so that it judges itself where they
-    see it (with its exact-measurement gain it would lead them by up to a centimetre on a curve:
-    agreement 0.968 in the run above). A jump the twists do not explain (more than
-    ``SMOOTH_RESET_M`` or ``SMOOTH_RESET_RAD``) restarts the track. A repeated observation (same
-    stamp: a dropped message) leaves the track as it is. Every robot runs the same filter on what it
-    receives (and on its own published state), so under exact sensing all hold the same estimates.
+    see it (with its exact-measurement gain instead: agreement 0.968 in the run above). A jump
+    the twists do not explain (more than ``SMOOTH_RESET_M`` or ``SMOOTH_RESET_RAD``) restarts the
+    track. A repeated observation (same stamp: a dropped message) leaves the track as it is. Every
+    robot runs the same filter on what it receives (and on its own published state), so under
+    exact sensing all hold the same estimates.
     Returns the new tracks (only of ``states``) and the states with their filtered poses.
     """
     new: dict[str, Track] = {}
