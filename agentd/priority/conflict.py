@@ -312,6 +312,14 @@ def zone_view(
     return ZoneView(inside, dist, member)
 
 
+def distance_to_zone(zone, xy: np.ndarray) -> np.ndarray:
+    """(k,) distance (m) from each of the points ``xy`` (k, 2) to the zone polygon, 0 inside it."""
+    if len(xy) == 0:
+        return np.zeros(0)
+    inside, _, dist = _inside_and_nearest(zone, np.asarray(xy, dtype=float).reshape(-1, 2))
+    return np.where(inside, 0.0, dist)
+
+
 def progress_to_point(fleet: Fleet, point: np.ndarray, may_pass: np.ndarray | None = None) -> np.ndarray:
     """Signed distance (m) to ``point``: the Euclidean distance, negative when the point lies behind
     the robot (it has passed it). Independent of small heading changes, unlike a projection.

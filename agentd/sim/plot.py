@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,8 +24,8 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.figure import Figure
-from matplotlib.path import Path as MplPath
 
+from agentd.priority.conflict import distance_to_zone
 from agentd.sim.collision import footprint_polygons
 from agentd.sim.metrics import collision_events
 from agentd.sim.record import EpisodeRecord
@@ -230,23 +231,22 @@ def plot_episodes(
     return _save(fig, out_png)
 
 
+@dataclass(frozen=True, eq=False)
+class _Polygon:
+    """A zone polygon (K, 2) for the zone geometry of ``agentd.priority.conflict``."""
+
+    polygon: np.ndarray
+
+
 def zone_distances(rec: EpisodeRecord, zones: Any) -> np.ndarray:
     """(T, N) distance (m) from every robot's base link to the nearest conflict zone at every
     recorded step: 0 inside a zone, +inf when there are no zones. ``zones`` as for
     :func:`plot_episode`."""
     xy = np.asarray(rec.poses, dtype=float)[..., :2]
     t_len, n = xy.shape[:2]
-    pts = xy.reshape(-1, 2)
-    best = np.full(len(pts), np.inf)
+    best = np.full(t_len * n, np.inf)
     for _, poly in _zone_polygons(zones):
-        a = poly
-        e = np.roll(a, -1, axis=0) - a
-        len2 = np.maximum(np.einsum("pk,pk->p", e, e), 1e-18)
-        rel = pts[:, None, :] - a[None, :, :]
-        u = np.clip(np.einsum("mpk,pk->mp", rel, e) / len2, 0.0, 1.0)
-        d = np.hypot(*(rel - u[..., None] * e[None]).transpose(2, 0, 1)).min(axis=1)
-        inside = MplPath(poly).contains_points(pts)
-        best = np.minimum(best, np.where(inside, 0.0, d))
+        best = np.minimum(best, distance_to_zone(_Polygon(poly), xy.reshape(-1, 2)))
     return best.reshape(t_len, n)
 
 
