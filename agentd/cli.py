@@ -144,8 +144,11 @@ def run(
         str,
         typer.Option(
             help="Sensing model: 'default' (others seen one cycle late), 'noisy' (2 cm position "
-            "noise, 100 ms latency) or 'faulty' (noisy, plus 0.02 rad heading and 0.02 m/s speed "
-            "noise and 5% drops)."
+            "noise drawn by every observer on what it receives, 100 ms latency), 'localization' "
+            "(2 cm noise in every robot's own localization, which it plans with and gossips, so all "
+            "receive the same message; 100 ms latency), 'jitter' (localization, and 0-50 ms more "
+            "latency drawn per receiver and message) or 'faulty' "
+            "(noisy, plus 0.02 rad heading and 0.02 m/s speed noise and 5% drops)."
         ),
     ] = "default",
     jobs: Annotated[

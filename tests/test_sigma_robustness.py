@@ -245,7 +245,10 @@ def test_the_named_sensing_models() -> None:
     assert (faulty.latency_steps, faulty.noise_pos) == (4, 0.02)
     assert faulty.noise_theta > 0 and faulty.noise_vel > 0 and faulty.drop_prob > 0
     assert not SensingModel.named("default").noisy and noisy.noisy
-    with pytest.raises(ValueError, match="known: default, noisy, faulty"):
+    loc, jit = SensingModel.named("localization"), SensingModel.named("jitter")
+    assert (loc.noise_at, loc.jitter_steps, jit.noise_at, jit.jitter_steps) == ("robot", 0, "robot", 2)
+    assert noisy.noise_at == "observer" and (loc.latency_steps, loc.noise_pos) == (4, 0.02)
+    with pytest.raises(ValueError, match="known: default, noisy, localization, jitter, faulty"):
         SensingModel.named("lossy")
 
 
@@ -341,3 +344,78 @@ def test_a_robot_that_turns_back_towards_a_zone_it_passed_knows_the_committed_or
     gaps = np.flatnonzero(np.diff(held) > 1)
     assert gaps.size >= 1, "r7 never left and rejoined the junction's conflict"
     assert held[gaps[0] + 1] * rec.dt == pytest.approx(10.85, abs=0.5)
+
+
+def _received(sensing_name: str, monkeypatch: pytest.MonkeyPatch) -> tuple[list, object]:
+    """Run three robots across an open floor under a named sensing model and record, every step,
+    what each robot had of itself and of the others (receiver → {robot id: state})."""
+    from agentd.core.types import Pose
+    from agentd.sim import simulator
+    from agentd.sim.simulator import SensingModel, SimRobot, simulate
+    from tests.test_agent_decide import OPEN, spec_of
+
+    seen: list[dict[str, dict[str, object]]] = []
+    real_decide = simulator.decide
+
+    def recording(obs, memory):
+        if not seen or obs.own.robot_id in seen[-1]:
+            seen.append({})
+        seen[-1][obs.own.robot_id] = {o.robot_id: o for o in (obs.own, *obs.others)}
+        return real_decide(obs, memory)
+
+    monkeypatch.setattr(simulator, "decide", recording)
+    robots = [
+        SimRobot(spec_of("snupi", "jackal", f"r{k}"), Pose(1.5, 1.0 + 1.5 * k, 0.0), (8.5, 1.0 + 1.5 * k))
+        for k in range(3)
+    ]
+    sensing = SensingModel.named(sensing_name)
+    rec = simulate(OPEN, robots, time_limit=1.5, sensing=sensing, seed=4)
+    return seen, rec
+
+
+def test_localization_noise_reaches_every_receiver_alike(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``localization``: a robot's noisy estimate of itself is what it plans with and what every
+    other robot receives, 100 ms later; ``noisy``: every receiver draws its own noise."""
+    seen, rec = _received("localization", monkeypatch)
+    lat = 4  # 100 ms at the simulator's 25 ms period
+    for t in range(lat + 1, len(seen)):
+        for rid in ("r0", "r1", "r2"):
+            copies = [seen[t][rx][rid] for rx in seen[t] if rx != rid]
+            assert all(c == copies[0] for c in copies)  # the same message at every receiver
+            own_then = seen[t - lat][rid][rid]
+            assert copies[0].pose == own_then.pose and copies[0].stamp == pytest.approx(own_then.stamp)
+    # and the estimate is noisy: the robot's own pose is not where the simulator has it
+    k = 10
+    err = [abs(seen[k][rid][rid].pose.y - rec.poses[k, i, 1]) for i, rid in enumerate(("r0", "r1", "r2"))]
+    assert max(err) > 1e-3
+    seen_n, rec_n = _received("noisy", monkeypatch)
+    copies = [seen_n[10][rx]["r0"].pose for rx in ("r1", "r2")]
+    assert copies[0] != copies[1]  # each observer's own noisy copy
+    assert seen_n[10]["r0"]["r0"].pose.y == pytest.approx(rec_n.poses[10, 0, 1], abs=1e-12)  # itself exactly
+
+
+def test_jitter_delays_each_receiver_differently_and_never_goes_back(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``jitter``: every message arrives 4 to 6 cycles late, drawn per receiver, and a receiver
+    keeps the newest it has (a late older one is dropped)."""
+    seen, _ = _received("jitter", monkeypatch)
+    dt = 0.025
+    ages: set[int] = set()
+    differ = 0
+    for t in range(8, len(seen)):
+        now = seen[t]["r0"]["r0"].stamp
+        stamps = {rx: seen[t][rx]["r0"].stamp for rx in ("r1", "r2")}
+        for rx, s in stamps.items():
+            ages.add(round((now - s) / dt))
+            assert s >= seen[t - 1][rx]["r0"].stamp  # never older than what it had
+        differ += stamps["r1"] != stamps["r2"]
+    assert ages <= {4, 5, 6} and len(ages) >= 2
+    assert differ > 0  # the receivers do not hold the same message every cycle
+
+
+def test_sensing_model_rejects_bad_parameters() -> None:
+    from agentd.sim.simulator import SensingModel
+
+    with pytest.raises(ValueError, match="noise_at"):
+        SensingModel(noise_at="satellite")
+    with pytest.raises(ValueError, match="jitter_steps"):
+        SensingModel(jitter_steps=-1)

@@ -3,8 +3,12 @@
 Each step, for every robot that has not stopped for good:
 
 1. it observes itself exactly (its own localization) and the others through the sensing model
-   (by default one cycle late, as over the network; options add Gaussian noise, more latency and
-   dropped observations — a dropped observation leaves the last received one in place);
+   (by default one cycle late, as over the network; options add Gaussian noise, more latency,
+   latency jitter and dropped observations — a dropped observation leaves the last received one in
+   place). The noise is drawn either by every **observer** on every state it receives (a
+   perception model: no two robots see the same numbers) or by every **robot** on its own
+   localization (what the daemon does: a robot plans with and gossips its own noisy estimate, and
+   every receiver gets the same message);
 2. it calls :func:`agentd.agent.decide` with its memory;
 3. the command is limited and integrated by the robot's kinematic model (``agentd.sim.kinematics``).
 
@@ -30,28 +34,50 @@ from agentd.sim.record import EpisodeRecord
 DT = 0.025
 DEADLOCK_WINDOW_S = 2.5
 DEADLOCK_MOTION_M = 0.25
+#: The named sensing models of :meth:`SensingModel.named` (``agentd run --sensing``).
+SENSING_NAMES: tuple[str, ...] = ("default", "noisy", "localization", "jitter", "faulty")
 
 
 @dataclass(frozen=True)
 class SensingModel:
     """How a robot sees the others. ``latency_steps`` ≥ 1 (1 = one cycle late, the default);
-    ``noise_pos`` (m) and ``noise_theta`` (rad) are Gaussian standard deviations on observed poses,
-    ``noise_vel`` (m/s) on observed speeds; ``drop_prob`` ∈ [0, 1) drops an observation."""
+    ``noise_pos`` (m) and ``noise_theta`` (rad) are Gaussian standard deviations on poses,
+    ``noise_vel`` (m/s) on speeds; ``drop_prob`` ∈ [0, 1) drops an observation.
+
+    ``noise_at``: ``"observer"`` — every observer draws its own noise on every state it receives
+    (independent copies: the harshest case for agreeing on σ); ``"robot"`` — every robot's
+    localization is noisy, once per cycle: it plans with and publishes that estimate, and every
+    receiver gets the same (delayed) message, as over the daemon's gossip.
+    ``jitter_steps`` ≥ 0: every message reaches every receiver ``latency_steps`` plus a uniform
+    0..``jitter_steps`` cycles late, drawn per receiver; a receiver keeps the newest message it
+    has (an older one arriving late is dropped, as the wire's sequence check does)."""
 
     latency_steps: int = 1
     noise_pos: float = 0.0
     noise_theta: float = 0.0
     noise_vel: float = 0.0
     drop_prob: float = 0.0
+    noise_at: str = "observer"
+    jitter_steps: int = 0
 
     @classmethod
     def named(cls, name: str, dt: float = DT) -> SensingModel:
-        """``default``; ``noisy``: 2 cm position noise and 100 ms latency, nothing else; or ``faulty``:
-        that, plus 0.02 rad heading and 0.02 m/s speed noise and 5 % dropped messages."""
+        """``default``; ``noisy``: 2 cm position noise drawn by every observer and 100 ms latency,
+        nothing else; ``localization``: 2 cm noise in every robot's own localization (what it plans
+        with and gossips) and 100 ms latency; ``jitter``: that, and every message 0 to 2 cycles
+        later still, drawn per receiver; or ``faulty``: ``noisy``, plus 0.02 rad heading and
+        0.02 m/s speed noise and 5 % dropped messages."""
         if name == "default":
             return cls()
         if name == "noisy":
             return cls(latency_steps=max(1, round(0.1 / dt)), noise_pos=0.02)
+        if name in ("localization", "jitter"):
+            return cls(
+                latency_steps=max(1, round(0.1 / dt)),
+                noise_pos=0.02,
+                noise_at="robot",
+                jitter_steps=2 if name == "jitter" else 0,
+            )
         if name == "faulty":
             return cls(
                 latency_steps=max(1, round(0.1 / dt)),
@@ -60,7 +86,13 @@ class SensingModel:
                 noise_vel=0.02,
                 drop_prob=0.05,
             )
-        raise ValueError(f"unknown sensing model {name!r}; known: default, noisy, faulty")
+        raise ValueError(f"unknown sensing model {name!r}; known: {', '.join(SENSING_NAMES)}")
+
+    def __post_init__(self) -> None:
+        if self.noise_at not in ("observer", "robot"):
+            raise ValueError(f"noise_at must be 'observer' or 'robot', not {self.noise_at!r}")
+        if self.jitter_steps < 0:
+            raise ValueError("jitter_steps must be ≥ 0")
 
     @property
     def noisy(self) -> bool:
@@ -118,8 +150,16 @@ def simulate(
     decide_ms = np.full((n_steps, n), np.nan)
     sigma_views: list[list[dict]] = []
     poses[0] = [(k.pose.x, k.pose.y, k.pose.theta) for k in ks]
-    # history of true states for latency; views[i][j] = what robot i last received of robot j
-    history: list[list[RobotState]] = [[_state(r.spec, k, 0.0) for r, k in zip(robots, ks, strict=True)]]
+    # history of the published states (the true ones, or each robot's noisy localization of
+    # itself, see SensingModel.noise_at) for latency; views[i][j] = what robot i last received of j
+    at_robot = sensing.noise_at == "robot" and sensing.noisy
+    keep = sensing.latency_steps + sensing.jitter_steps + 2
+
+    def publish(states: list[RobotState]) -> list[RobotState]:
+        return [_perceive(s, sensing, rng) for s in states] if at_robot else states
+
+    start = [_state(r.spec, k, 0.0) for r, k in zip(robots, ks, strict=True)]
+    history: list[list[RobotState]] = [publish(start)]
     views: list[list[RobotState | None]] = [[None] * n for _ in range(n)]
     arrived = np.zeros(n, dtype=bool)
     window = round(DEADLOCK_WINDOW_S / dt)
@@ -137,8 +177,14 @@ def simulate(
             for j in range(n):
                 if j == i:
                     continue
+                got = delayed[j]
+                if sensing.jitter_steps and t_idx > 0:
+                    lag = sensing.latency_steps + int(rng.integers(0, sensing.jitter_steps + 1))
+                    got = history[max(0, len(history) - 1 - lag)][j]
+                    if views[i][j] is not None and got.stamp <= views[i][j].stamp:
+                        continue  # older than what it has: dropped, as the sequence check does
                 if views[i][j] is None or not (sensing.drop_prob > 0 and rng.random() < sensing.drop_prob):
-                    views[i][j] = _perceive(delayed[j], sensing, rng) if sensing.noisy else delayed[j]
+                    views[i][j] = _perceive(got, sensing, rng) if sensing.noisy and not at_robot else got
             others = tuple(v for j, v in enumerate(views[i]) if j != i and v is not None)
             obs = Observation(t, now_states[i], others, r.goal, r.spec, world, dt)
             t0 = time.perf_counter()
@@ -155,8 +201,8 @@ def simulate(
             ks[i] = step(ks[i], cmds[i], r.spec.limits, r.spec.model, dt)
         poses[t_idx + 1] = [(k.pose.x, k.pose.y, k.pose.theta) for k in ks]
         speeds[t_idx + 1] = [k.twist.speed for k in ks]
-        history.append([_state(r.spec, k, t + dt) for r, k in zip(robots, ks, strict=True)])
-        if len(history) > sensing.latency_steps + 2:
+        history.append(publish([_state(r.spec, k, t + dt) for r, k in zip(robots, ks, strict=True)]))
+        if len(history) > keep:
             history.pop(0)
         arrived |= np.hypot(*(poses[t_idx + 1, :, :2] - goals).T) < success_radius
         last = t_idx + 1
