@@ -126,7 +126,10 @@ class Observation:
 
     ``own``: its own localized state (map frame pose, body-frame twist). ``others``: the latest
     observed states of the other robots (possibly late, noisy or stale). ``goal``: (x, y) in the map
-    frame, or None to stand still. ``dt``: the control period (s).
+    frame, or None to stand still. ``dt``: the control period (s). ``arrived``: every state of the
+    others received since the last cycle, in order of arrival (the latest ones included; a source
+    that keeps only the latest leaves it empty): the states between the latest ones, which the
+    priority layer uses to judge everyone at one common stamp (``agentd.priority.align``).
     """
 
     t: float
@@ -136,6 +139,7 @@ class Observation:
     spec: RobotSpec
     world: WorldModel
     dt: float = 0.025
+    arrived: tuple[RobotState, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -531,6 +531,7 @@ class Daemon:
             )
             # 3. observation from the neighbour table
             others = table.snapshot()
+            arrived = table.drain_arrived()
             self._neighbour_events(others, known)
             goal = self._take_goal()
             # 4. decide, 5. command
@@ -541,7 +542,7 @@ class Daemon:
             if driver_ok:
                 cmd = STOP
                 if not (parked and self.stats.cycles % PARKED_DECIDE_EVERY):
-                    obs = Observation(now_wall, own, others, goal, self.spec, self.world, hold)
+                    obs = Observation(now_wall, own, others, goal, self.spec, self.world, hold, arrived)
                     try:
                         td = time.perf_counter()
                         cmd, self.memory = decide(obs, self.memory)

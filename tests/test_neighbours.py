@@ -100,6 +100,23 @@ def test_sequence_regression_and_duplicate_dropped_and_counted(table):
     assert table.snapshot()[0].pose.x == 2.0
 
 
+def test_arrived_lists_every_accepted_state_once_in_order(table):
+    """Two states of r2 between two reads: the snapshot has the newer, ``drain_arrived`` both (for
+    the common stamp), and dropped ones are not among them."""
+    feed(table, msg("r2", seq=1, x=1.0, stamp=1000.0))
+    feed(table, msg("r3", seq=1, x=5.0, stamp=1000.01))
+    feed(table, msg("r2", seq=2, x=1.5, stamp=1000.025))
+    feed(table, msg("r2", seq=2, x=9.0, stamp=1000.05))  # duplicate sequence: dropped
+    assert table.snapshot()[0].pose.x == 1.5
+    got = table.drain_arrived()
+    assert [(s.robot_id, s.pose.x, s.stamp) for s in got] == [
+        ("r2", 1.0, 1000.0), ("r3", 5.0, 1000.01), ("r2", 1.5, 1000.025)
+    ]
+    assert table.drain_arrived() == ()  # drained
+    feed(table, msg("r2", seq=3, x=2.0, stamp=1000.05))
+    assert [s.pose.x for s in table.drain_arrived()] == [2.0]
+
+
 def test_restart_with_new_boot_nonce_accepted(table, clock):
     assert feed(table, msg(seq=1000, nonce=11, stamp=1000.0, x=1.0))
     clock.t += 0.05

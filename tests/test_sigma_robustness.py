@@ -8,6 +8,7 @@ and, end to end, the agreement of a short simulated episode under the faulty sen
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -258,7 +259,8 @@ def test_own_state_is_judged_as_old_as_the_others_see_it() -> None:
     from agentd.agent import Observation, RobotSpec
     from agentd.core.config import load_robot_config
     from agentd.core.types import Pose, RobotState, Twist
-    from agentd.priority.policy import _own_as_seen
+    from agentd.priority.align import common_stamp, reference_delay
+    from agentd.priority.policy import _fresh_ages, _own_as_seen
 
     spec = RobotSpec("a", load_robot_config("jackal"))
     dt = 0.025
@@ -272,9 +274,16 @@ def test_own_state_is_judged_as_old_as_the_others_see_it() -> None:
         other = RobotState("b", Pose(5.0, 0.0, 0.0), Twist(), spec.footprint, 2.0, stamp=t - age)
         return Observation(t, published[-1], (other,), (9.0, 0.0), spec, None, dt)  # type: ignore[arg-type]
 
-    assert _own_as_seen(published, obs_with_age(dt)) is published[-1]
-    assert _own_as_seen(published, obs_with_age(4 * dt)) is published[-4]
-    assert _own_as_seen(published, obs_with_age(100.0)) is published[-1]  # too old: not a latency
+    def own_at(age: float) -> RobotState:
+        obs = obs_with_age(age)
+        delay, _ = reference_delay((), obs.t, _fresh_ages(obs))
+        return _own_as_seen(published, common_stamp(obs.t, delay, None))
+
+    assert own_at(dt) is published[-1]
+    assert own_at(4 * dt) is published[-4]
+    assert own_at(100.0) is published[-1]  # too old: not a latency
+    between = own_at(3.5 * dt)  # robots not in step: interpolated, as it is for the others
+    assert between.stamp == pytest.approx(t - 3.5 * dt) and between.pose.x == pytest.approx(0.1 * 6.5)
 
 
 def test_a_robot_filters_its_own_first_states_as_the_others_receive_them() -> None:
@@ -394,22 +403,42 @@ def test_localization_noise_reaches_every_receiver_alike(monkeypatch: pytest.Mon
     assert seen_n[10]["r0"]["r0"].pose.y == pytest.approx(rec_n.poses[10, 0, 1], abs=1e-12)  # itself exactly
 
 
-def test_jitter_delays_each_receiver_differently_and_never_goes_back(monkeypatch: pytest.MonkeyPatch) -> None:
-    """``jitter``: every message arrives 4 to 6 cycles late, drawn per receiver, and a receiver
-    keeps the newest it has (a late older one is dropped)."""
-    seen, _ = _received("jitter", monkeypatch)
+def test_jitter_delays_every_message_on_its_own_and_delivers_each_once(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``jitter``: every message reaches every receiver 4 to 6 cycles late, drawn per message, so a
+    later one can overtake it. ``others`` holds the newest received (never going back);
+    ``arrived`` lists every message as it arrives, each exactly once, late ones included."""
+    from agentd.sim import simulator
+
+    arrivals: dict[tuple[str, str], list[tuple[float, float]]] = {}
+    real_decide = simulator.decide
+
+    def recording(obs, memory):
+        for st in obs.arrived:
+            arrivals.setdefault((obs.own.robot_id, st.robot_id), []).append((obs.t, st.stamp))
+        return real_decide(obs, memory)
+
+    monkeypatch.setattr(simulator, "decide", recording)
+    seen, _ = _received("jitter", monkeypatch)  # _received wraps the recording decide
     dt = 0.025
     ages: set[int] = set()
-    differ = 0
-    for t in range(8, len(seen)):
-        now = seen[t]["r0"]["r0"].stamp
-        stamps = {rx: seen[t][rx]["r0"].stamp for rx in ("r1", "r2")}
-        for rx, s in stamps.items():
-            ages.add(round((now - s) / dt))
-            assert s >= seen[t - 1][rx]["r0"].stamp  # never older than what it had
-        differ += stamps["r1"] != stamps["r2"]
-    assert ages <= {4, 5, 6} and len(ages) >= 2
-    assert differ > 0  # the receivers do not hold the same message every cycle
+    overtaken = 0
+    for (rx, _tx), got in arrivals.items():
+        stamps = [s for _, s in got]
+        assert len(stamps) == len(set(stamps))  # each message once
+        steps = sorted(round(s / dt) for s in stamps)
+        last = round(seen[-1][rx][rx].stamp / dt)
+        assert set(range(last - 6)) <= set(steps)  # every message at least 6 cycles old has come
+        ages |= {round((t - s) / dt) for t, s in got if s > 0}
+        overtaken += sum(b < a for a, b in itertools.pairwise(stamps))
+    assert ages <= {4, 5, 6} and len(ages) == 3
+    assert overtaken > 0  # messages do overtake each other
+    for t in range(1, len(seen)):
+        for rx in seen[t]:
+            for tx, st in seen[t][rx].items():
+                if tx != rx:
+                    assert st.stamp >= seen[t - 1][rx][tx].stamp  # the newest never goes back
 
 
 def test_sensing_model_rejects_bad_parameters() -> None:

@@ -64,6 +64,8 @@ TABLE_DROP_REASONS: Final[tuple[str, ...]] = (
 DROP_REASONS: Final[tuple[str, ...]] = tuple(sorted(ERROR_CODES)) + TABLE_DROP_REASONS
 
 _RETIRED_NONCES: Final = 8
+#: The most accepted states kept between two :meth:`NeighbourTable.drain_arrived` calls.
+ARRIVED_MAX: Final = 4096
 
 
 @dataclass(slots=True)
@@ -115,6 +117,7 @@ class NeighbourTable:
         self._accepted = 0
         self._restarts = 0
         self._forgotten = 0
+        self._arrived: deque[RobotState] = deque(maxlen=ARRIVED_MAX)
 
     # ------------------------------------------------------------------ feeding
 
@@ -152,6 +155,7 @@ class NeighbourTable:
                     )
                 self._entries[rid] = _Entry(msg, now)
                 self._accepted += 1
+                self._arrived.append(msg.to_robot_state())
                 return msg
             cur = e.msg
             if msg.boot_nonce == cur.boot_nonce:
@@ -181,6 +185,7 @@ class NeighbourTable:
             e.msg = msg
             e.received = now
             self._accepted += 1
+            self._arrived.append(msg.to_robot_state())
             return msg
 
     def set_alive(self, robot_id: str, alive: bool) -> None:
@@ -228,6 +233,16 @@ class NeighbourTable:
                     out.append(m.to_robot_state())
         out.sort(key=lambda s: s.robot_id)
         return tuple(out)
+
+    def drain_arrived(self) -> tuple[RobotState, ...]:
+        """Every state accepted since the last call, in order of arrival (at most ``ARRIVED_MAX``,
+        the newest), and forget them: ``Observation.arrived``, so that a cycle that received two
+        states of a robot judges it at the common stamp from the one of that stamp
+        (``agentd.priority.align``) rather than only from the newer."""
+        with self._lock:
+            out = tuple(self._arrived)
+            self._arrived.clear()
+        return out
 
     def latest(self, robot_id: str) -> StateMsg | None:
         """The last accepted message of ``robot_id`` (regardless of staleness), or None."""

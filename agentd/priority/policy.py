@@ -20,6 +20,7 @@ import numpy as np
 from agentd.core.geometry import boxes_near
 from agentd.core.types import RobotState
 from agentd.planner.carrot import segment_clear
+from agentd.priority.align import common_stamp, reference_delay, remember, state_at
 from agentd.priority.aside import (
     HOLD_CLEAR,
     HOLD_REACH,
@@ -60,7 +61,10 @@ class PriorityMemory:
     (see :func:`_own_as_seen`); ``hold``: where it stands aside for an oncoming flow, if it does
     (see ``agentd.priority.aside``); ``rejoin``: the point (x, y m) on the lane it heads for
     after standing aside, and until when (s); ``slow_until``: until when (s) it keeps to the
-    stand-aside speed after that (see :func:`_rejoin`)."""
+    stand-aside speed after that (see :func:`_rejoin`); ``received``: robot id → the states
+    received of it lately, oldest first; ``delays``: (time, largest age) of the freshest states
+    over the last second, and ``common``: the common stamp of last cycle (see
+    ``agentd.priority.align``)."""
 
     last_own: RobotState | None = None
     published: tuple[RobotState, ...] = ()  # own states as published (stamped), oldest first
@@ -74,6 +78,9 @@ class PriorityMemory:
     hold: Hold | None = None
     rejoin: tuple[float, float, float] | None = None
     slow_until: float = -math.inf
+    received: dict[str, tuple[RobotState, ...]] = field(default_factory=dict)
+    delays: tuple[tuple[float, float], ...] = ()
+    common: float | None = None
 
 
 def _path_ahead(obs: Observation, memory: Memory, length: float, step: float = 0.5) -> np.ndarray:
@@ -107,24 +114,24 @@ def _zones_with_robots(boxes: np.ndarray, fleet: Fleet, reach: float) -> np.ndar
     return boxes_near(boxes, fleet.xy, reach)
 
 
-def _own_as_seen(published: tuple[RobotState, ...], obs: Observation) -> RobotState:
-    """This robot's state as the others see it now: the published state as old as the states it
-    receives from them (the median age of the others' fresh states: the network latency plus up to a
-    cycle), at least the last one published.
+def _fresh_ages(obs: Observation) -> list[float]:
+    """Ages (s) of the freshest states received of the others: not stale, not from the future, not
+    older than a prediction may reach."""
+    return [obs.t - o.stamp for o in obs.others if not o.stale and 0.0 <= obs.t - o.stamp <= MAX_PREDICT_S]
+
+
+def _own_as_seen(published: tuple[RobotState, ...], stamp: float | None) -> RobotState:
+    """This robot's state as the others see it now: its published state at the common ``stamp``
+    (``agentd.priority.align``: as old as the states it receives of them, the network latency plus
+    up to a cycle), at least the last one published (None: nothing received yet).
 
     Every member judges everyone's state as received, brought to a common reference time; judging
     its own fresher than the others can see it, a robot would leave or commit to a zone, or pass a
     robot in valuation, a latency before they notice. Under the default sensing (one cycle late)
     this is the state published last cycle."""
-    ages = [obs.t - o.stamp for o in obs.others if not o.stale and 0.0 <= obs.t - o.stamp <= MAX_PREDICT_S]
-    if not ages:
+    if stamp is None:
         return published[-1]
-    want = obs.t - float(np.median(ages))
-    best = published[-1]
-    for p in published:  # oldest first: the last one not newer than wanted (+ half a cycle)
-        if p.stamp <= want + 0.5 * obs.dt:
-            best = p
-    return best
+    return state_at(published, stamp)
 
 
 def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMemory]:
@@ -138,8 +145,13 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     else:
         own_last = replace(obs.own, stamp=obs.t)
     published = (*(p for p in prev.published if p.stamp > own_last.stamp - MAX_PREDICT_S), own_last)
-    own_pub = _own_as_seen(published, obs)
-    tracks, states = smooth(prev.tracks, [own_pub, *obs.others], own=own_pub.robot_id)
+    # everyone's state at one common stamp, as old as the states received (agentd.priority.align)
+    delay, delays = reference_delay(prev.delays, obs.t, _fresh_ages(obs))
+    common = common_stamp(obs.t, delay, prev.common)
+    received = remember(prev.received, obs.others, obs.arrived, obs.t if common is None else common)
+    own_pub = _own_as_seen(published, common)
+    others = [o if common is None else state_at(received[o.robot_id], common) for o in obs.others]
+    tracks, states = smooth(prev.tracks, [own_pub, *others], own=own_pub.robot_id)
     # zones on the path ahead, tracked from well before joining them so that the committed order
     # is known on arrival; and every zone this robot is near, since the others judge it by its pose.
     # "Near" reaches as far as the path ahead does: a robot that has passed a zone and turns about
@@ -154,7 +166,14 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     tracked = {world.zone_first[i] for i in zones}
     zones += [int(i) for i in near_me if world.zone_first[i] not in tracked]
     if not zones:
-        return math.inf, PriorityMemory(last_own=obs.own, tracks=tracks, published=published)
+        return math.inf, PriorityMemory(
+            last_own=obs.own,
+            tracks=tracks,
+            published=published,
+            received=received,
+            delays=delays,
+            common=common,
+        )
     # everyone's state at one reference time, one control period ago: the age of this robot's
     # published state, so that under the nominal one-cycle network latency nothing is extrapolated
     t_ref = obs.t - obs.dt
@@ -214,6 +233,9 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
         hold=hold,
         rejoin=rejoin,
         slow_until=slow_until,
+        received=received,
+        delays=delays,
+        common=common,
     )
 
 

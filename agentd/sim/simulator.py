@@ -49,8 +49,9 @@ class SensingModel:
     localization is noisy, once per cycle: it plans with and publishes that estimate, and every
     receiver gets the same (delayed) message, as over the daemon's gossip.
     ``jitter_steps`` ≥ 0: every message reaches every receiver ``latency_steps`` plus a uniform
-    0..``jitter_steps`` cycles late, drawn per receiver; a receiver keeps the newest message it
-    has (an older one arriving late is dropped, as the wire's sequence check does)."""
+    0..``jitter_steps`` cycles late, drawn per message and receiver, so messages can overtake
+    each other. The observation's ``others`` hold the newest state received of each robot (a late
+    older one does not replace it); ``arrived`` lists every state that arrived that cycle."""
 
     latency_steps: int = 1
     noise_pos: float = 0.0
@@ -122,6 +123,35 @@ def _perceive(s: RobotState, sensing: SensingModel, rng: np.random.Generator) ->
     return replace(s, pose=pose, twist=tw)
 
 
+def _deliver(
+    queue: list[tuple[int, RobotState]],
+    sent: RobotState,
+    t_idx: int,
+    held: list[RobotState | None],
+    j: int,
+    sensing: SensingModel,
+    rng: np.random.Generator,
+    at_robot: bool,
+) -> list[RobotState]:
+    """Jitter: send ``sent`` (robot ``j``'s state published this step) on its way, with its own
+    delay, and deliver what has arrived by step ``t_idx``, in order of arrival. ``held[j]`` becomes
+    the newest state received (a late older one does not replace it). Returns the states that
+    arrived (dropped ones excluded), each with the observer's noise if it draws its own."""
+    lag = 0 if t_idx == 0 else sensing.latency_steps + int(rng.integers(0, sensing.jitter_steps + 1))
+    queue.append((t_idx + lag, sent))
+    due = sorted((q for q in queue if q[0] <= t_idx), key=lambda q: (q[0], q[1].stamp))
+    queue[:] = [q for q in queue if q[0] > t_idx]
+    came: list[RobotState] = []
+    for _, st in due:
+        if held[j] is not None and sensing.drop_prob > 0 and rng.random() < sensing.drop_prob:
+            continue
+        got = _perceive(st, sensing, rng) if sensing.noisy and not at_robot else st
+        came.append(got)
+        if held[j] is None or got.stamp > held[j].stamp:
+            held[j] = got
+    return came
+
+
 def simulate(
     world: WorldModel,
     robots: list[SimRobot],
@@ -161,6 +191,8 @@ def simulate(
     start = [_state(r.spec, k, 0.0) for r, k in zip(robots, ks, strict=True)]
     history: list[list[RobotState]] = [publish(start)]
     views: list[list[RobotState | None]] = [[None] * n for _ in range(n)]
+    # with jitter: pending[i][j] = messages of j on their way to i, as (arrival step, state)
+    pending: list[list[list[tuple[int, RobotState]]]] = [[[] for _ in range(n)] for _ in range(n)]
     arrived = np.zeros(n, dtype=bool)
     window = round(DEADLOCK_WINDOW_S / dt)
     moved = np.zeros((0, n))
@@ -174,19 +206,19 @@ def simulate(
         cmds = []
         step_views: list[dict] = []
         for i, r in enumerate(robots):
+            came: list[RobotState] = []
             for j in range(n):
                 if j == i:
                     continue
+                if sensing.jitter_steps:
+                    sent = history[-1][j]
+                    came += _deliver(pending[i][j], sent, t_idx, views[i], j, sensing, rng, at_robot)
+                    continue
                 got = delayed[j]
-                if sensing.jitter_steps and t_idx > 0:
-                    lag = sensing.latency_steps + int(rng.integers(0, sensing.jitter_steps + 1))
-                    got = history[max(0, len(history) - 1 - lag)][j]
-                    if views[i][j] is not None and got.stamp <= views[i][j].stamp:
-                        continue  # older than what it has: dropped, as the sequence check does
                 if views[i][j] is None or not (sensing.drop_prob > 0 and rng.random() < sensing.drop_prob):
                     views[i][j] = _perceive(got, sensing, rng) if sensing.noisy and not at_robot else got
             others = tuple(v for j, v in enumerate(views[i]) if j != i and v is not None)
-            obs = Observation(t, now_states[i], others, r.goal, r.spec, world, dt)
+            obs = Observation(t, now_states[i], others, r.goal, r.spec, world, dt, tuple(came))
             t0 = time.perf_counter()
             cmd, mem[i] = decide(obs, mem[i])
             if record_timing:
