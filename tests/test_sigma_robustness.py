@@ -153,6 +153,49 @@ def test_smooth_lowers_its_gain_for_noisy_measurements_only(monkeypatch: pytest.
     assert rms_a < 0.6 * rms_f, (rms_a, rms_f)
 
 
+def _published_and_peers(own_noise: float, peer_noise: float, steps: int = 200) -> tuple[dict, dict]:
+    """Robot "a" filters its own published states (with ``own_noise`` in them) and its tracks of
+    two peers (with ``peer_noise``); robot "b" filters a's states as received (a's published ones,
+    plus ``peer_noise - own_noise`` more of its own noise when that is positive: observer noise).
+    Returns a's and b's tracks."""
+    rng = np.random.default_rng(11)
+    ta: dict = {}
+    tb: dict = {}
+    extra = max(peer_noise - own_noise, 0.0)
+    for k in range(steps):
+        t = k * 0.025
+        mine = rs("a", 1.0 * t + rng.normal(0, own_noise), rng.normal(0, own_noise), EAST, v=1.0, stamp=t)
+        nx, ny = rng.normal(0, extra, 2)
+        seen = rs("a", mine.pose.x + nx, mine.pose.y + ny, EAST, v=1.0, stamp=t)
+        peers = [
+            rs(rid, 5.0 + rng.normal(0, peer_noise), y0 + rng.normal(0, peer_noise), EAST, stamp=t)
+            for rid, y0 in (("p", 2.0), ("q", -2.0))
+        ]
+        ta, _ = smooth(ta, [mine, *peers], own="a")
+        tb, _ = smooth(tb, [seen, *peers], own="b")
+    return ta, tb
+
+
+def test_a_robot_filters_itself_with_the_gain_the_others_use(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Gossip (its localization's noise is in what everyone receives): its own scatter is the
+    others' scatter of it, it filters itself with its own gain, and its track of itself equals
+    theirs exactly. Observer noise (it measures itself exactly, the others through 2 cm noise): it
+    filters itself with its peers' gain, the one the others need for it (SMOOTH_GAIN_MIN here;
+    1 mm stands for its own exact measurement, which a filter at any gain follows exactly)."""
+    # 6 mm: scatter about 1 cm, where the gain (about 0.02) is not yet at its floor and differs
+    # from robot to robot with the scatter each track measured
+    ta, tb = _published_and_peers(own_noise=0.006, peer_noise=0.006)
+    assert ta["a"] == tb["a"]
+    assert ta["a"].scatter > C.SMOOTH_SCATTER_M**2
+    assert C._noise_gain(ta["a"].scatter, C.SMOOTH_GAIN) > C.SMOOTH_GAIN_MIN
+    ta, _ = _published_and_peers(own_noise=0.001, peer_noise=0.02)
+    assert ta["a"].scatter < C.OWN_CLEAN * ta["p"].scatter  # it looks clean to itself
+    assert C._noise_gain(ta["p"].scatter, C.SMOOTH_GAIN) == pytest.approx(C.SMOOTH_GAIN_MIN)
+    monkeypatch.setattr(C, "OWN_CLEAN", 0.0)  # never the peers' gain
+    ta_own, _ = _published_and_peers(own_noise=0.001, peer_noise=0.02)
+    assert ta_own["a"] != ta["a"]  # so above it did filter itself with its peers' gain
+
+
 def test_smooth_is_deterministic_on_identical_inputs() -> None:
     seq = [rs("x", 0.1 * k + 0.01 * (-1) ** k, 0.0, EAST, v=4.0, stamp=0.025 * k) for k in range(30)]
     ta: dict = {}
@@ -403,6 +446,21 @@ def test_localization_noise_reaches_every_receiver_alike(monkeypatch: pytest.Mon
     assert seen_n[10]["r0"]["r0"].pose.y == pytest.approx(rec_n.poses[10, 0, 1], abs=1e-12)  # itself exactly
 
 
+def test_localization_error_wanders_instead_of_jumping(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``localization``: a robot's error (its believed pose minus the simulator's) has the 2 cm
+    spread but changes by a few millimetres a cycle (time constant 1 s), not by 2.8 cm."""
+    seen, rec = _received("localization", monkeypatch)
+    err = np.array(
+        [
+            [seen[k][rid][rid].pose.x - rec.poses[k, i, 0] for i, rid in enumerate(("r0", "r1", "r2"))]
+            for k in range(len(seen))
+        ]
+    )
+    assert 0.003 < float(np.abs(err).max()) < 0.1
+    step = np.diff(err, axis=0)
+    assert float(np.sqrt(np.mean(step**2))) < 0.006  # white 2 cm noise: 0.028
+
+
 def test_jitter_delays_every_message_on_its_own_and_delivers_each_once(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -448,3 +506,5 @@ def test_sensing_model_rejects_bad_parameters() -> None:
         SensingModel(noise_at="satellite")
     with pytest.raises(ValueError, match="jitter_steps"):
         SensingModel(jitter_steps=-1)
+    with pytest.raises(ValueError, match="noise_tau"):
+        SensingModel(noise_pos=0.02, noise_tau=1.0)  # a wandering error is a robot's, not an observer's

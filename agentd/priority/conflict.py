@@ -54,6 +54,9 @@ SMOOTH_GAIN_MIN = 0.01
 #: measured position and the one before it carried forward along the twists (estimate-free: what
 #: the measurement noise adds, not how far the estimate lags).
 SCATTER_GAIN = 0.05
+#: A robot whose own states scatter less than this fraction of its peers' (the others see it
+#: through their own noise, not as it published itself) filters itself with its peers' gain.
+OWN_CLEAN = 0.25
 #: A measurement this far (m, rad) from the track's prediction restarts the track.
 SMOOTH_RESET_M = 0.3
 SMOOTH_RESET_RAD = 0.5
@@ -193,10 +196,13 @@ def smooth(
     noise gets the minimum, 5 times less noise than the fixed gain lets through. The noise left
     decides how often observers rank two robots of nearly equal valuations differently (doorway,
     10 robots, trials 0-9 under 2 cm noise: σ agreement 0.961 with the fixed gain, 0.983 with
-    0.01). The robot ``own`` (the one filtering, which measures itself exactly) filters its own
-    state with the median gain of its tracks of the others: the others filter it with the gain its
-    noise calls for, and the same gain gives the same lag, so that it judges itself where they
-    see it (with its exact-measurement gain instead: agreement 0.968 in the run above). A jump
+    0.01). The robot ``own`` (the one filtering) filters its own state like any other, unless its
+    own states scatter far less than its peers' (``OWN_CLEAN``: it measures itself exactly, and
+    the others see it through their own noise): then with the median gain of its tracks of the
+    others, the gain the others filter it with, so that the same lag puts it where they see it
+    (with its exact-measurement gain instead: agreement 0.968 in the run above). When the others
+    receive its states as it published them (gossip: its localization's noise is in them for
+    everyone), its own scatter is theirs, and so is its gain. A jump
     the twists do not explain (more than ``SMOOTH_RESET_M`` or ``SMOOTH_RESET_RAD``) restarts the
     track. A repeated observation (same stamp: a dropped message) leaves the track as it is. Every
     robot runs the same filter on what it receives (and on its own published state), so under
@@ -205,8 +211,9 @@ def smooth(
     """
     new: dict[str, Track] = {}
     out: list[RobotState] = []
-    peers = [_noise_gain(tr.scatter, gain) for rid, tr in tracks.items() if rid != own and tr.n > 1]
-    own_gain = float(np.median(peers)) if peers else None
+    peers = [tr for rid, tr in tracks.items() if rid != own and tr.n > 1]
+    own_gain = float(np.median([_noise_gain(tr.scatter, gain) for tr in peers])) if peers else None
+    peer_scatter = float(np.median([tr.scatter for tr in peers])) if peers else 0.0
     for st in states:
         p, tw = st.pose, st.twist
         tr = tracks.get(st.robot_id)
@@ -226,7 +233,7 @@ def smooth(
                     mx, my, _ = advance_pose(tr.mx, tr.my, tr.mtheta, vx, vy, w, dt)
                     d2 = (p.x - mx) ** 2 + (p.y - my) ** 2
                     scatter = tr.scatter + max(SCATTER_GAIN, 1.0 / (n - 1)) * (d2 - tr.scatter)
-                    if st.robot_id == own and own_gain is not None:
+                    if st.robot_id == own and own_gain is not None and scatter < OWN_CLEAN * peer_scatter:
                         g = max(own_gain, 1.0 / n)
                     else:
                         g = max(_noise_gain(scatter, gain), 1.0 / n)

@@ -34,6 +34,8 @@ from agentd.sim.record import EpisodeRecord
 DT = 0.025
 DEADLOCK_WINDOW_S = 2.5
 DEADLOCK_MOTION_M = 0.25
+#: Time constant (s) of the localization error of the ``localization`` and ``jitter`` models.
+LOCALIZATION_TAU_S = 1.0
 #: The named sensing models of :meth:`SensingModel.named` (``agentd run --sensing``).
 SENSING_NAMES: tuple[str, ...] = ("default", "noisy", "localization", "jitter", "faulty")
 
@@ -47,7 +49,10 @@ class SensingModel:
     ``noise_at``: ``"observer"`` — every observer draws its own noise on every state it receives
     (independent copies: the harshest case for agreeing on σ); ``"robot"`` — every robot's
     localization is noisy, once per cycle: it plans with and publishes that estimate, and every
-    receiver gets the same (delayed) message, as over the daemon's gossip.
+    receiver gets the same (delayed) message, as over the daemon's gossip. ``noise_tau`` (s, with
+    ``"robot"`` only): 0 draws the noise afresh every cycle; above, each robot's localization error
+    wanders as an Ornstein–Uhlenbeck process with that time constant and the same standard
+    deviations, as a localizer's does (it does not jump 2 cm between two 25 ms cycles).
     ``jitter_steps`` ≥ 0: every message reaches every receiver ``latency_steps`` plus a uniform
     0..``jitter_steps`` cycles late, drawn per message and receiver, so messages can overtake
     each other. The observation's ``others`` hold the newest state received of each robot (a late
@@ -59,13 +64,15 @@ class SensingModel:
     noise_vel: float = 0.0
     drop_prob: float = 0.0
     noise_at: str = "observer"
+    noise_tau: float = 0.0
     jitter_steps: int = 0
 
     @classmethod
     def named(cls, name: str, dt: float = DT) -> SensingModel:
         """``default``; ``noisy``: 2 cm position noise drawn by every observer and 100 ms latency,
-        nothing else; ``localization``: 2 cm noise in every robot's own localization (what it plans
-        with and gossips) and 100 ms latency; ``jitter``: that, and every message 0 to 2 cycles
+        nothing else; ``localization``: a 2 cm error in every robot's own localization (what it
+        plans with and gossips), wandering with a time constant of ``LOCALIZATION_TAU_S``, and
+        100 ms latency; ``jitter``: that, and every message 0 to 2 cycles
         later still, drawn per receiver; or ``faulty``: ``noisy``, plus 0.02 rad heading and
         0.02 m/s speed noise and 5 % dropped messages."""
         if name == "default":
@@ -77,6 +84,7 @@ class SensingModel:
                 latency_steps=max(1, round(0.1 / dt)),
                 noise_pos=0.02,
                 noise_at="robot",
+                noise_tau=LOCALIZATION_TAU_S,
                 jitter_steps=2 if name == "jitter" else 0,
             )
         if name == "faulty":
@@ -94,6 +102,8 @@ class SensingModel:
             raise ValueError(f"noise_at must be 'observer' or 'robot', not {self.noise_at!r}")
         if self.jitter_steps < 0:
             raise ValueError("jitter_steps must be ≥ 0")
+        if self.noise_tau < 0 or (self.noise_tau > 0 and self.noise_at != "robot"):
+            raise ValueError("noise_tau must be ≥ 0, and is for noise_at='robot' only")
 
     @property
     def noisy(self) -> bool:
@@ -121,6 +131,26 @@ def _perceive(s: RobotState, sensing: SensingModel, rng: np.random.Generator) ->
     )
     tw = Twist(s.twist.vx + nv * sensing.noise_vel, s.twist.vy, s.twist.omega)
     return replace(s, pose=pose, twist=tw)
+
+
+def _drift(err: np.ndarray, sensing: SensingModel, dt: float, rng: np.random.Generator) -> np.ndarray:
+    """One step of the localization errors (N, 4) as Ornstein–Uhlenbeck processes of time constant
+    ``noise_tau`` whose stationary standard deviations are the noise's; the first call (all zero)
+    draws them from that stationary spread."""
+    scale = np.array([sensing.noise_pos, sensing.noise_pos, sensing.noise_theta, sensing.noise_vel])
+    if not err.any():
+        return rng.normal(0.0, 1.0, err.shape) * scale
+    a = math.exp(-dt / sensing.noise_tau)
+    return a * err + math.sqrt(1.0 - a * a) * rng.normal(0.0, 1.0, err.shape) * scale
+
+
+def _offset(s: RobotState, ex: float, ey: float, eth: float, ev: float) -> RobotState:
+    p = s.pose
+    return replace(
+        s,
+        pose=Pose(p.x + ex, p.y + ey, p.theta + eth),
+        twist=Twist(s.twist.vx + ev, s.twist.vy, s.twist.omega),
+    )
 
 
 def _deliver(
@@ -185,8 +215,15 @@ def simulate(
     at_robot = sensing.noise_at == "robot" and sensing.noisy
     keep = sensing.latency_steps + sensing.jitter_steps + 2
 
+    drift = np.zeros((n, 4))  # with noise_tau: each robot's localization error (x, y, θ, v)
+
     def publish(states: list[RobotState]) -> list[RobotState]:
-        return [_perceive(s, sensing, rng) for s in states] if at_robot else states
+        if not at_robot:
+            return states
+        if sensing.noise_tau <= 0.0:
+            return [_perceive(s, sensing, rng) for s in states]
+        drift[:] = _drift(drift, sensing, dt, rng)
+        return [_offset(s, *drift[k]) for k, s in enumerate(states)]
 
     start = [_state(r.spec, k, 0.0) for r, k in zip(robots, ks, strict=True)]
     history: list[list[RobotState]] = [publish(start)]
