@@ -2,7 +2,8 @@
 
 Each step, for every robot that has not stopped for good:
 
-1. it observes itself exactly (its own localization) and the others through the sensing model
+1. it observes itself (its own localization: exact, unless the sensing model puts the noise there)
+   and the others through the sensing model
    (by default one cycle late, as over the network; options add Gaussian noise, more latency,
    latency jitter and dropped observations — a dropped observation leaves the last received one in
    place). The noise is drawn either by every **observer** on every state it receives (a
@@ -72,9 +73,9 @@ class SensingModel:
         """``default``; ``noisy``: 2 cm position noise drawn by every observer and 100 ms latency,
         nothing else; ``localization``: a 2 cm error in every robot's own localization (what it
         plans with and gossips), wandering with a time constant of ``LOCALIZATION_TAU_S``, and
-        100 ms latency; ``jitter``: that, and every message 0 to 2 cycles
-        later still, drawn per receiver; or ``faulty``: ``noisy``, plus 0.02 rad heading and
-        0.02 m/s speed noise and 5 % dropped messages."""
+        100 ms latency; ``jitter``: that, and every message 0 to 2 cycles later still, drawn per
+        message and receiver; or ``faulty``: ``noisy``, plus 0.02 rad heading and 0.02 m/s speed
+        noise and 5 % dropped messages."""
         if name == "default":
             return cls()
         if name == "noisy":
@@ -133,15 +134,18 @@ def _perceive(s: RobotState, sensing: SensingModel, rng: np.random.Generator) ->
     return replace(s, pose=pose, twist=tw)
 
 
-def _drift(err: np.ndarray, sensing: SensingModel, dt: float, rng: np.random.Generator) -> np.ndarray:
-    """One step of the localization errors (N, 4) as Ornstein–Uhlenbeck processes of time constant
-    ``noise_tau`` whose stationary standard deviations are the noise's; the first call (all zero)
-    draws them from that stationary spread."""
+def _drift(
+    err: np.ndarray | None, n: int, sensing: SensingModel, dt: float, rng: np.random.Generator
+) -> np.ndarray:
+    """One step of the ``n`` robots' localization errors (n, 4: x, y m, θ rad, v m/s) as
+    Ornstein–Uhlenbeck processes of time constant ``noise_tau`` whose stationary standard
+    deviations are the noise's; without a previous ``err``, drawn from that stationary spread."""
     scale = np.array([sensing.noise_pos, sensing.noise_pos, sensing.noise_theta, sensing.noise_vel])
-    if not err.any():
-        return rng.normal(0.0, 1.0, err.shape) * scale
+    fresh = rng.normal(0.0, 1.0, (n, 4)) * scale
+    if err is None:
+        return fresh
     a = math.exp(-dt / sensing.noise_tau)
-    return a * err + math.sqrt(1.0 - a * a) * rng.normal(0.0, 1.0, err.shape) * scale
+    return a * err + math.sqrt(1.0 - a * a) * fresh
 
 
 def _offset(s: RobotState, ex: float, ey: float, eth: float, ev: float) -> RobotState:
@@ -215,15 +219,15 @@ def simulate(
     at_robot = sensing.noise_at == "robot" and sensing.noisy
     keep = sensing.latency_steps + sensing.jitter_steps + 2
 
-    drift = np.zeros((n, 4))  # with noise_tau: each robot's localization error (x, y, θ, v)
+    drift: list[np.ndarray] = []  # with noise_tau: the robots' localization errors (see _drift)
 
     def publish(states: list[RobotState]) -> list[RobotState]:
         if not at_robot:
             return states
         if sensing.noise_tau <= 0.0:
             return [_perceive(s, sensing, rng) for s in states]
-        drift[:] = _drift(drift, sensing, dt, rng)
-        return [_offset(s, *drift[k]) for k, s in enumerate(states)]
+        drift[:] = [_drift(drift[0] if drift else None, n, sensing, dt, rng)]
+        return [_offset(s, *drift[0][k]) for k, s in enumerate(states)]
 
     start = [_state(r.spec, k, 0.0) for r, k in zip(robots, ks, strict=True)]
     history: list[list[RobotState]] = [publish(start)]
