@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The evaluation matrix behind the closing notes: every figure is `agentd run ... --json`, seeds fixed.
 # Usage: bash benchmarks/eval_matrix.sh [OUT_DIR] [STAGE...]   (stages: only-local snupi faulty
-# noisy bidirectional lab policies mixed; default all but noisy). Each run writes OUT_DIR/<name>.json.
+# noisy localization jitter bidirectional lab policies mixed; default all but noisy, localization
+# and jitter). Each run writes OUT_DIR/<name>.json.
 # Takes about an hour on 2 cores. AGENTD="python -m agentd.cli" runs another checkout (with PYTHONPATH).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -28,7 +29,7 @@ for stage in $STAGES; do
       for n in 3 4 5 7 10; do run "$stage-$sc-$n" "$sc" --robots "$n" --planner "$stage"; done
     done
     ;;
-  faulty | noisy)
+  faulty | noisy | localization | jitter)
     for sc in doorway intersection; do
       for n in 3 4 5 7 10; do run "$stage-$sc-$n" "$sc" --robots "$n" --sensing "$stage"; done
     done

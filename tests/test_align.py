@@ -30,18 +30,22 @@ def turning(k: int, rid: str = "b", stale: bool = False) -> RobotState:
     return RobotState(rid, pose, Twist(1.0, 0.0, 2.0), FP, 2.0, stamp=t, stale=stale)
 
 
-def test_reference_delay_is_the_largest_recent_age_within_bounds() -> None:
+def test_reference_delay_is_the_largest_recent_median_age_within_bounds() -> None:
     hist: tuple[tuple[float, float], ...] = ()
-    d, hist = reference_delay(hist, 0.0, [])
+    d, hist = reference_delay(hist, 0.0, [], DT)
     assert d is None  # nothing received yet
-    d, hist = reference_delay(hist, 1.0, [0.1, 0.15, 0.1])
-    assert d == pytest.approx(0.15)
-    d, hist = reference_delay(hist, 1.5, [0.1])
-    assert d == pytest.approx(0.15)  # remembered over the window
-    d, hist = reference_delay(hist, 1.0 + DELAY_WINDOW_S + 0.01, [0.1])
+    d, hist = reference_delay(hist, 1.0, [0.1, 0.15, 0.125], DT)
+    assert d == pytest.approx(0.125)  # the median
+    d, hist = reference_delay(hist, 1.5, [0.1, 0.1, 0.3], DT)
+    assert d == pytest.approx(0.125)  # remembered over the window; a lost message does not count
+    d, hist = reference_delay(hist, 1.0 + DELAY_WINDOW_S + 0.01, [0.1], DT)
     assert d == pytest.approx(0.1)  # forgotten after it
-    d, _ = reference_delay(hist, 3.0, [5.0])
-    assert d == pytest.approx(DELAY_MAX_S)  # one very late robot does not hold everyone back
+    d, hist = reference_delay(hist, 2.2, [0.1, 0.125], DT)
+    assert d == pytest.approx(0.125)  # a median between two periods: the later one
+    d, _ = reference_delay((), 2.2, [0.1, 0.125])
+    assert d == pytest.approx(0.1125)  # not rounded without a period
+    d, _ = reference_delay((), 3.0, [5.0, 5.0], DT)
+    assert d == pytest.approx(DELAY_MAX_S)  # very late robots do not hold everyone back
 
 
 def test_common_stamp_never_goes_back() -> None:

@@ -12,10 +12,14 @@ So every robot first brings every state to one **common stamp** ``t − D``, old
 observer has received a state at or after it, and only then extrapolates the states it holds (all
 of that same stamp) to the reference time:
 
-* ``D`` (:func:`reference_delay`) is the largest age of the freshest states over the last
-  ``DELAY_WINDOW_S`` (at most ``DELAY_MAX_S``): the network's latency plus its jitter, the same
-  at every observer once it has seen a second of traffic. The common stamp never goes back: when
-  ``D`` grows, it waits.
+* ``D`` (:func:`reference_delay`) is the largest over the last ``DELAY_WINDOW_S`` of each
+  cycle's median age of the freshest states, rounded up to whole control periods (at most
+  ``DELAY_MAX_S``): the network's latency plus its jitter, the same at every observer once it has
+  seen a second of traffic. The median, not the oldest: a robot whose messages were lost for a
+  few cycles (each observer loses different ones) would set a different D at every observer, and
+  observers judging at different stamps disagree as much as without a common stamp (doorway 10
+  under ``faulty``, 5 % drops: σ agreement 0.82 with the oldest, against 0.89 before). The
+  common stamp never goes back: when ``D`` grows, it waits.
 * A robot's state at ``t − D`` (:func:`state_at`) is the received state of that stamp if there is
   one (every state that arrived counts, also one that came after a newer one:
   ``Observation.arrived``), else interpolated between the two received states around it (robots
@@ -29,10 +33,14 @@ state is already of that stamp and nothing changes.
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
+
 from agentd.core.geometry import wrap_angle
 from agentd.core.types import Pose, RobotState, Twist
 
-#: How long (s) the reference delay remembers the largest age of the freshest states.
+#: How long (s) the reference delay remembers the largest typical age of the freshest states.
 DELAY_WINDOW_S = 1.0
 #: The longest common delay (s): a robot heard from later than this does not hold everyone back;
 #: its state is extrapolated from the latest one received, as it would be without a common stamp.
@@ -44,14 +52,18 @@ KEEP_S = 0.5
 
 
 def reference_delay(
-    history: tuple[tuple[float, float], ...], t: float, ages: list[float]
+    history: tuple[tuple[float, float], ...], t: float, ages: list[float], period: float = 0.0
 ) -> tuple[float | None, tuple[tuple[float, float], ...]]:
     """The common delay D (s) at time ``t`` (None before anything was received) and the updated
-    ``history`` of (time, largest age) pairs, from ``ages``: the ages (s) of the freshest states
-    received of the others (fresh ones only: not stale, not older than a prediction may reach)."""
+    ``history`` of (time, delay) pairs, from ``ages``: the ages (s) of the freshest states received
+    of the others (fresh ones only: not stale, not older than a prediction may reach). A cycle's
+    delay is their median, rounded up to whole control periods ``period`` (s; 0: not rounded)."""
     kept = tuple((s, d) for s, d in history if s > t - DELAY_WINDOW_S)
     if ages:
-        kept += ((t, min(max(ages), DELAY_MAX_S)),)
+        typical = float(np.median(ages))
+        if period > 0.0:  # whole periods: observers whose medians fall between agree on the next
+            typical = math.ceil(typical / period - STAMP_EPS / period) * period
+        kept += ((t, min(typical, DELAY_MAX_S)),)
     return (max(d for _, d in kept) if kept else None), kept
 
 

@@ -62,7 +62,7 @@ class PriorityMemory:
     (see ``agentd.priority.aside``); ``rejoin``: the point (x, y m) on the lane it heads for
     after standing aside, and until when (s); ``slow_until``: until when (s) it keeps to the
     stand-aside speed after that (see :func:`_rejoin`); ``received``: robot id → the states
-    received of it lately, oldest first; ``delays``: (time, largest age) of the freshest states
+    received of it lately, oldest first; ``delays``: (time, typical age) of the freshest states
     over the last second, and ``common``: the common stamp of last cycle (see
     ``agentd.priority.align``)."""
 
@@ -146,7 +146,7 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
         own_last = replace(obs.own, stamp=obs.t)
     published = (*(p for p in prev.published if p.stamp > own_last.stamp - MAX_PREDICT_S), own_last)
     # everyone's state at one common stamp, as old as the states received (agentd.priority.align)
-    delay, delays = reference_delay(prev.delays, obs.t, _fresh_ages(obs))
+    delay, delays = reference_delay(prev.delays, obs.t, _fresh_ages(obs), obs.dt)
     common = common_stamp(obs.t, delay, prev.common)
     received = remember(prev.received, obs.others, obs.arrived, obs.t if common is None else common)
     own_pub = _own_as_seen(published, common)
