@@ -11,6 +11,7 @@ from agentd.priority.align import (
     DELAY_MAX_S,
     DELAY_WINDOW_S,
     KEEP_S,
+    arrival_ages,
     common_stamp,
     interpolate,
     reference_delay,
@@ -30,22 +31,36 @@ def turning(k: int, rid: str = "b", stale: bool = False) -> RobotState:
     return RobotState(rid, pose, Twist(1.0, 0.0, 2.0), FP, 2.0, stamp=t, stale=stale)
 
 
-def test_reference_delay_is_the_largest_recent_median_age_within_bounds() -> None:
+def test_reference_delay_is_the_largest_recent_arrival_delay_within_bounds() -> None:
     hist: tuple[tuple[float, float], ...] = ()
     d, hist = reference_delay(hist, 0.0, [], DT)
-    assert d is None  # nothing received yet
+    assert d is None  # nothing arrived yet
     d, hist = reference_delay(hist, 1.0, [0.1, 0.15, 0.125], DT)
-    assert d == pytest.approx(0.125)  # the median
-    d, hist = reference_delay(hist, 1.5, [0.1, 0.1, 0.3], DT)
-    assert d == pytest.approx(0.125)  # remembered over the window; a lost message does not count
+    assert d == pytest.approx(0.15)  # the oldest
+    d, hist = reference_delay(hist, 1.5, [0.1], DT)
+    assert d == pytest.approx(0.15)  # remembered over the window
     d, hist = reference_delay(hist, 1.0 + DELAY_WINDOW_S + 0.01, [0.1], DT)
     assert d == pytest.approx(0.1)  # forgotten after it
-    d, hist = reference_delay(hist, 2.2, [0.1, 0.125], DT)
-    assert d == pytest.approx(0.125)  # a median between two periods: the later one
-    d, _ = reference_delay((), 2.2, [0.1, 0.125])
-    assert d == pytest.approx(0.1125)  # not rounded without a period
-    d, _ = reference_delay((), 3.0, [5.0, 5.0], DT)
-    assert d == pytest.approx(DELAY_MAX_S)  # very late robots do not hold everyone back
+    d, _ = reference_delay(hist, 2.2, [0.101], DT)
+    assert d == pytest.approx(0.125)  # rounded up to whole periods
+    d, _ = reference_delay((), 2.2, [0.101])
+    assert d == pytest.approx(0.101)  # not rounded without a period
+    d, _ = reference_delay((), 3.0, [5.0], DT)
+    assert d == pytest.approx(DELAY_MAX_S)  # a very late robot does not hold everyone back
+
+
+def test_arrival_ages_count_what_came_this_cycle_not_what_is_held() -> None:
+    """A robot whose messages were lost holds an old state: that age is not a delay of the network
+    (each observer loses different messages, and would set a different common stamp)."""
+    t = 1.0
+    held = {"b": (turning(30),), "c": (turning(36),)}  # c's state of 0.9 s: 4 cycles old
+    others = (turning(30), turning(36, "c"))  # b: nothing new (lost), c: nothing new either
+    assert arrival_ages(t, others, (), held) == []
+    others = (turning(30), turning(37, "c"))  # c: a new one, 3 cycles old
+    assert arrival_ages(t, others, (), held) == [pytest.approx(3 * DT)]
+    # with the arrivals listed, a late one (older than the latest) counts with its own delay
+    arrived = (turning(37, "c"), turning(35, "b"))
+    assert sorted(arrival_ages(t, others, arrived, held)) == pytest.approx([3 * DT, 3 * DT, 5 * DT])
 
 
 def test_common_stamp_never_goes_back() -> None:

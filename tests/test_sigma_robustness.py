@@ -303,7 +303,7 @@ def test_own_state_is_judged_as_old_as_the_others_see_it() -> None:
     from agentd.core.config import load_robot_config
     from agentd.core.types import Pose, RobotState, Twist
     from agentd.priority.align import common_stamp, reference_delay
-    from agentd.priority.policy import _fresh_ages, _own_as_seen
+    from agentd.priority.policy import _own_as_seen
 
     spec = RobotSpec("a", load_robot_config("jackal"))
     dt = 0.025
@@ -319,7 +319,8 @@ def test_own_state_is_judged_as_old_as_the_others_see_it() -> None:
 
     def own_at(age: float) -> RobotState:
         obs = obs_with_age(age)
-        delay, _ = reference_delay((), obs.t, _fresh_ages(obs))
+        ages = [obs.t - o.stamp for o in obs.others if 0.0 <= obs.t - o.stamp <= 0.5]
+        delay, _ = reference_delay((), obs.t, ages)
         return _own_as_seen(published, common_stamp(obs.t, delay, None))
 
     assert own_at(dt) is published[-1]

@@ -12,14 +12,16 @@ So every robot first brings every state to one **common stamp** ``t − D``, old
 observer has received a state at or after it, and only then extrapolates the states it holds (all
 of that same stamp) to the reference time:
 
-* ``D`` (:func:`reference_delay`) is the largest over the last ``DELAY_WINDOW_S`` of each
-  cycle's median age of the freshest states, rounded up to whole control periods (at most
-  ``DELAY_MAX_S``): the network's latency plus its jitter, the same at every observer once it has
-  seen a second of traffic. The median, not the oldest: a robot whose messages were lost for a
-  few cycles (each observer loses different ones) would set a different D at every observer, and
-  observers judging at different stamps disagree as much as without a common stamp (doorway 10
-  under ``faulty``, 5 % drops: σ agreement 0.82 with the oldest, against 0.89 before). The
-  common stamp never goes back: when ``D`` grows, it waits.
+* ``D`` (:func:`reference_delay`) is the largest delay with which a message arrived over the
+  last ``DELAY_WINDOW_S``, rounded up to whole control periods (at most ``DELAY_MAX_S``): the
+  network's latency plus its jitter, the same at every observer once it has seen a second of
+  traffic. Delays of messages as they arrive, not ages of the states held: a robot whose
+  messages were lost for a few cycles (each observer loses different ones) would otherwise set a
+  different D at every observer, and observers judging at different stamps disagree as much as
+  without a common stamp (doorway 10 under ``faulty``, 5 % lost: σ agreement 0.82). Nor the
+  median delay: with messages 100-150 ms late, ten robots' median is 125 ms, and every state
+  still on its way at that stamp is extrapolated again (intersection 10 under ``jitter``: 0.953,
+  against 0.9999 with the largest). The common stamp never goes back: when ``D`` grows, it waits.
 * A robot's state at ``t − D`` (:func:`state_at`) is the received state of that stamp if there is
   one (every state that arrived counts, also one that came after a newer one:
   ``Observation.arrived``), else interpolated between the two received states around it (robots
@@ -35,12 +37,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from agentd.core.geometry import wrap_angle
 from agentd.core.types import Pose, RobotState, Twist
 
-#: How long (s) the reference delay remembers the largest typical age of the freshest states.
+#: How long (s) the reference delay remembers the largest delay a message arrived with.
 DELAY_WINDOW_S = 1.0
 #: The longest common delay (s): a robot heard from later than this does not hold everyone back;
 #: its state is extrapolated from the latest one received, as it would be without a common stamp.
@@ -54,17 +54,34 @@ KEEP_S = 0.5
 def reference_delay(
     history: tuple[tuple[float, float], ...], t: float, ages: list[float], period: float = 0.0
 ) -> tuple[float | None, tuple[tuple[float, float], ...]]:
-    """The common delay D (s) at time ``t`` (None before anything was received) and the updated
-    ``history`` of (time, delay) pairs, from ``ages``: the ages (s) of the freshest states received
-    of the others (fresh ones only: not stale, not older than a prediction may reach). A cycle's
-    delay is their median, rounded up to whole control periods ``period`` (s; 0: not rounded)."""
+    """The common delay D (s) at time ``t`` (None before anything arrived) and the updated
+    ``history`` of (time, delay) pairs, from ``ages``: the ages (s) of the states that arrived this
+    cycle (:func:`arrival_ages`). A cycle's delay is the oldest of them, rounded up to whole
+    control periods ``period`` (s; 0: not rounded), at most ``DELAY_MAX_S``."""
     kept = tuple((s, d) for s, d in history if s > t - DELAY_WINDOW_S)
     if ages:
-        typical = float(np.median(ages))
-        if period > 0.0:  # whole periods: observers whose medians fall between agree on the next
-            typical = math.ceil(typical / period - STAMP_EPS / period) * period
-        kept += ((t, min(typical, DELAY_MAX_S)),)
+        oldest = max(ages)
+        if period > 0.0:  # whole periods, so that observers agree on it
+            oldest = math.ceil(oldest / period - STAMP_EPS / period) * period
+        kept += ((t, min(oldest, DELAY_MAX_S)),)
     return (max(d for _, d in kept) if kept else None), kept
+
+
+def arrival_ages(
+    t: float,
+    others: tuple[RobotState, ...],
+    arrived: tuple[RobotState, ...],
+    received: dict[str, tuple[RobotState, ...]],
+) -> list[float]:
+    """Ages (s) at time ``t`` of the states that arrived since the last cycle: ``arrived``, and
+    every latest state among ``others`` newer than the last one ``received`` of its robot (for a
+    source that gives only the latest). Stale states and ones from the future do not count."""
+    ages = [t - st.stamp for st in arrived if not st.stale]
+    for o in others:
+        kept = received.get(o.robot_id)
+        if not o.stale and (not kept or o.stamp > kept[-1].stamp + STAMP_EPS):
+            ages.append(t - o.stamp)
+    return [a for a in ages if a >= 0.0]
 
 
 def common_stamp(t: float, delay: float | None, previous: float | None) -> float | None:

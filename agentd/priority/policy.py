@@ -20,7 +20,7 @@ import numpy as np
 from agentd.core.geometry import boxes_near
 from agentd.core.types import RobotState
 from agentd.planner.carrot import segment_clear
-from agentd.priority.align import common_stamp, reference_delay, remember, state_at
+from agentd.priority.align import arrival_ages, common_stamp, reference_delay, remember, state_at
 from agentd.priority.aside import (
     HOLD_CLEAR,
     HOLD_REACH,
@@ -62,7 +62,7 @@ class PriorityMemory:
     (see ``agentd.priority.aside``); ``rejoin``: the point (x, y m) on the lane it heads for
     after standing aside, and until when (s); ``slow_until``: until when (s) it keeps to the
     stand-aside speed after that (see :func:`_rejoin`); ``received``: robot id → the states
-    received of it lately, oldest first; ``delays``: (time, typical age) of the freshest states
+    received of it lately, oldest first; ``delays``: (time, delay) of the messages that arrived
     over the last second, and ``common``: the common stamp of last cycle (see
     ``agentd.priority.align``)."""
 
@@ -114,12 +114,6 @@ def _zones_with_robots(boxes: np.ndarray, fleet: Fleet, reach: float) -> np.ndar
     return boxes_near(boxes, fleet.xy, reach)
 
 
-def _fresh_ages(obs: Observation) -> list[float]:
-    """Ages (s) of the freshest states received of the others: not stale, not from the future, not
-    older than a prediction may reach."""
-    return [obs.t - o.stamp for o in obs.others if not o.stale and 0.0 <= obs.t - o.stamp <= MAX_PREDICT_S]
-
-
 def _own_as_seen(published: tuple[RobotState, ...], stamp: float | None) -> RobotState:
     """This robot's state as the others see it now: its published state at the common ``stamp``
     (``agentd.priority.align``: as old as the states it receives of them, the network latency plus
@@ -146,7 +140,11 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
         own_last = replace(obs.own, stamp=obs.t)
     published = (*(p for p in prev.published if p.stamp > own_last.stamp - MAX_PREDICT_S), own_last)
     # everyone's state at one common stamp, as old as the states received (agentd.priority.align)
-    delay, delays = reference_delay(prev.delays, obs.t, _fresh_ages(obs), obs.dt)
+    # the delays messages arrived with, and at least the age of the freshest state held (before
+    # anything newer than the first state arrives, the common stamp is that state's)
+    ages = [a for a in arrival_ages(obs.t, obs.others, obs.arrived, prev.received) if a <= MAX_PREDICT_S]
+    fresh = [obs.t - o.stamp for o in obs.others if not o.stale and 0.0 <= obs.t - o.stamp <= MAX_PREDICT_S]
+    delay, delays = reference_delay(prev.delays, obs.t, ages + [min(fresh)] * bool(fresh), obs.dt)
     common = common_stamp(obs.t, delay, prev.common)
     received = remember(prev.received, obs.others, obs.arrived, obs.t if common is None else common)
     own_pub = _own_as_seen(published, common)
