@@ -5,8 +5,8 @@ robot's state of 100 ms ago, another one of 150 ms ago. Extrapolated to the refe
 the observed twist, the two copies differ by what the twist did not predict: a robot braking into
 a turn (yaw rate 2.1 → 0.2 rad/s in four cycles) comes out 8° apart at two observers, and a
 heading test against the zone then puts it in one observer's conflict set and not in the other's
-(doorway, 5 robots, ``--sensing jitter``, trials 0-2: σ agreement 0.96, 0.80 and 0.95; with the
-common stamp 1.000, 0.997 and 1.000).
+(doorway, 5 robots, ``--sensing jitter``, trials 0-2: σ agreement 0.969, 0.928 and 0.916; with
+the common stamp 1.000 each).
 
 So every robot first brings every state to one **common stamp** ``t − D``, old enough that every
 observer has received a state at or after it, and only then extrapolates the states it holds (all
