@@ -21,7 +21,7 @@ of that same stamp) to the reference time:
   without a common stamp (doorway 10 under ``faulty``, 5 % lost: σ agreement 0.82). Nor the
   median delay: with messages 100-150 ms late, ten robots' median is 125 ms, and every state
   still on its way at that stamp is extrapolated again (intersection 10 under ``jitter``: 0.953,
-  against 0.9999 with the largest). The common stamp never goes back: when ``D`` grows, it waits.
+  against 1.0000 with the largest). The common stamp never goes back: when ``D`` grows, it waits.
 * A robot's state at ``t − D`` (:func:`state_at`) is the received state of that stamp if there is
   one (every state that arrived counts, also one that came after a newer one:
   ``Observation.arrived``), else interpolated between the two received states around it (robots
