@@ -3,7 +3,7 @@
 Messages reach different robots with different delays (latency jitter): one observer holds a
 robot's state of 100 ms ago, another one of 150 ms ago. Extrapolated to the reference time along
 the observed twist, the two copies differ by what the twist did not predict: a robot braking into
-a turn (yaw rate 2.1 → 0.2 rad/s in four cycles) comes out 8° apart at two observers, and a
+a turn (yaw rate 2.1 → 0.2 rad/s in five cycles) comes out 8° apart at two observers, and a
 heading test against the zone then puts it in one observer's conflict set and not in the other's
 (doorway, 5 robots, ``--sensing jitter``, trials 0-2: σ agreement 0.969, 0.928 and 0.916; with
 the common stamp 1.000 each).

@@ -144,7 +144,7 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     # anything newer than the first state arrives, the common stamp is that state's)
     ages = [a for a in arrival_ages(obs.t, obs.others, obs.arrived, prev.received) if a <= MAX_PREDICT_S]
     fresh = [obs.t - o.stamp for o in obs.others if not o.stale and 0.0 <= obs.t - o.stamp <= MAX_PREDICT_S]
-    delay, delays = reference_delay(prev.delays, obs.t, ages + [min(fresh)] * bool(fresh), obs.dt)
+    delay, delays = reference_delay(prev.delays, obs.t, ages + ([min(fresh)] if fresh else []), obs.dt)
     common = common_stamp(obs.t, delay, prev.common)
     received = remember(prev.received, obs.others, obs.arrived, obs.t if common is None else common)
     own_pub = _own_as_seen(published, common)
