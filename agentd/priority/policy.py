@@ -163,15 +163,12 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     near_me = np.flatnonzero(boxes_near(world.zone_boxes, own_xy, reach))
     tracked = {world.zone_first[i] for i in zones}
     zones += [int(i) for i in near_me if world.zone_first[i] not in tracked]
+    # what is kept whatever the zones: the published states, the tracks and the common stamp
+    kept = PriorityMemory(
+        last_own=obs.own, tracks=tracks, published=published, received=received, delays=delays, common=common
+    )
     if not zones:
-        return math.inf, PriorityMemory(
-            last_own=obs.own,
-            tracks=tracks,
-            published=published,
-            received=received,
-            delays=delays,
-            common=common,
-        )
+        return math.inf, kept
     # everyone's state at one reference time, one control period ago: the age of this robot's
     # published state, so that under the nominal one-cycle network latency nothing is extrapolated
     t_ref = obs.t - obs.dt
@@ -218,22 +215,17 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     cap = min(caps.values(), default=math.inf)
     if obs.t < slow_until:  # slowly back to the lane, to turn into it there (it is one lane wide)
         cap = min(cap, HOLD_SPEED)
-    return cap, PriorityMemory(
-        last_own=obs.own,
-        published=published,
+    return cap, replace(
+        kept,
         sigma_views=views,
         sigma=sigma,
         cap=cap,
         committed=committed,
         members=members,
         tied=tied,
-        tracks=tracks,
         hold=hold,
         rejoin=rejoin,
         slow_until=slow_until,
-        received=received,
-        delays=delays,
-        common=common,
     )
 
 
