@@ -29,9 +29,11 @@ from typing import Any
 
 import numpy as np
 
+from agentd import manoeuvre
 from agentd.core.config import RobotConfig
 from agentd.core.geometry import advance_pose, boxes_near, to_body, wrap_angle
 from agentd.core.types import Command, Footprint, KinematicModel, Limits, Pose, RobotState
+from agentd.manoeuvre import CarPathState
 from agentd.planner.arcs import Body, rollout, sample_curvatures
 from agentd.planner.carrot import carrot, closest_segment, lineup_carrot, shortcut_start, visible_carrot
 from agentd.planner.critics import score
@@ -157,6 +159,7 @@ class Memory:
     detour_heading: float | None = None  # rad (map frame), turn in place to this to start the detour
     priority: Any = None  # owned by the planner's priority policy
     last_curvature: float = 0.0
+    car: CarPathState = field(default_factory=CarPathState)  # a car's manoeuvre (agentd.manoeuvre)
 
 
 #: A priority policy: (observation, memory, carrot, plan) -> (speed cap m/s, new priority memory).
@@ -184,20 +187,37 @@ def _obstacle_points(obs: Observation, reach: float) -> tuple[np.ndarray, np.nda
     """Obstacle points (map frame) within about ``reach`` metres of the robot: (walls and other
     robots now, other robots predicted along their observed velocity)."""
     own = obs.own.pose
+    walls = obs.world.cloud.near(own.x, own.y, reach)
+    now, ahead = _robot_points(obs, reach)
+    return np.concatenate((walls, now)), ahead
+
+
+def _robot_points(
+    obs: Observation, reach: float, moving: bool | None = None, grow: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
+    """The other robots' outline points (map frame) within about ``reach`` metres: (now, predicted
+    along their observed velocity), grown by the robot margin (unless not ``grow``); with
+    ``moving`` only the robots faster (True) or slower (False) than ``manoeuvre.STILL``."""
+    own = obs.own.pose
     spacing = obs.spec.config.planner.point_spacing
     horizon = obs.spec.config.planner.prediction_horizon
-    walls = obs.world.cloud.near(own.x, own.y, reach)
     near = [
         o
         for o in obs.others
         if math.hypot(o.pose.x - own.x, o.pose.y - own.y) - o.footprint.radius - o.twist.speed * horizon
         <= reach
+        and (moving is None or (o.twist.speed >= manoeuvre.STILL) == moving)
     ]
     if not near:
-        return walls, np.zeros((0, 2))
+        return np.zeros((0, 2)), np.zeros((0, 2))
     near = [_brought_forward(o, obs.t - o.stamp - obs.dt) for o in near]
-    now, ahead = robots_points(near, spacing, horizon, inflate=obs.spec.config.planner.robot_margin)
-    return np.concatenate((walls, now)), ahead
+    grown = obs.spec.config.planner.robot_margin if grow else 0.0
+    return robots_points(near, spacing, horizon, inflate=grown)
+
+
+def _in_body(points: np.ndarray, pose: Pose) -> np.ndarray:
+    """Map-frame points (K, 2) in the body frame of ``pose`` (m)."""
+    return to_body(points, pose.x, pose.y, pose.theta) if len(points) else np.zeros((0, 2))
 
 
 def _brought_forward(other: RobotState, extra: float) -> RobotState:
@@ -263,12 +283,17 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         walls_near = obs.world.cloud.near(own.pose.x, own.pose.y, pcfg.carrot_dist + hw)
         target_map = visible_carrot(plan, pos, target_map, progress, walls_near, hw)
     lineup_cap = math.inf
+    path_heading: float | None = None
     if not spec.can_turn_in_place:
         hw = spec.footprint.half_width + pcfg.obstacle_margin + LINEUP_SLACK
         lined = lineup_carrot(plan, pos, progress, obs.world.walls_near, hw, LINEUP_AHEAD, LINEUP_HORIZON)
         if lined is not None:
             target_map = lined
             lineup_cap = LINEUP_SPEED
+        car = manoeuvre.update(obs, replace(memory, plan=plan, progress=progress), lined is not None, goal)
+        memory = replace(memory, car=car)
+        if car.path is not None:
+            target_map, path_heading = manoeuvre.carrot(car)
     memory = replace(memory, plan=plan, plan_goal=goal, progress=progress)
 
     # 3. top level: speed cap from the priority policy
@@ -308,6 +333,15 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     step = make_way(obs, memory, near, cap, v)
     if step is not None:
         return step
+    backing_off = memory.backup_until > obs.t  # a back-off under way finishes first
+    if hold is None and rejoin is None and memory.car.path is not None and not backing_off:
+        reach = stopping_distance(v, lim.max_decel) + spec.footprint.radius + pcfg.obstacle_margin + 0.5
+        still, _ = _robot_points(obs, reach, moving=False, grow=False)
+        moving, moving_ahead = _robot_points(obs, reach, moving=True)
+        pts = (_in_body(p, own.pose) for p in (still, moving, moving_ahead))
+        step = manoeuvre.follow(obs, memory, cap, *pts)
+        if step is not None:
+            return step
     # a holding spot (or the lane point) is a short, exact move beside a wall: face it, then go
     # straight; an arc toward it swings through the exit lane and runs into the jamb
     fov = HOLD_FOV_DEG if hold is not None or rejoin is not None else None
@@ -327,7 +361,9 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         stop_d,
         predicted=pred,
     )
-    scored = score(ro, target, dict(spec.weights), _path_heading(plan, target_map, progress) - th)
+    if path_heading is None:
+        path_heading = _path_heading(plan, target_map, progress)
+    scored = score(ro, target, dict(spec.weights), path_heading - th)
     best = int(np.argmin(scored.total))
     # the dynamic window: of the arcs the robot can follow from here (its yaw rate ramps, its
     # lateral acceleration is limited), the best; if none of those is free, the best of all (the
@@ -383,8 +419,6 @@ LINEUP_AHEAD = 1.0  # m: the look-ahead along that segment's axis while lining u
 LINEUP_SPEED = 1.0  # m/s: how fast a car may go while lining up
 LINEUP_HORIZON = 2.5  # m of plan: how far ahead a car looks for a segment to line up with
 TURN_CREEP = 0.3  # m/s: a robot may always go this fast while its yaw rate catches up with an arc
-
-
 def _face_away_from_zones(obs: Observation) -> float | None:
     """Heading error (rad) to turn a parked robot by so that it faces away from the conflict zones
     near it, or None when it already does (or is near none, or cannot turn in place).

@@ -1,0 +1,183 @@
+"""The car's searched path through a tight gap (agentd.planner.carpath) and how a car drives it
+(agentd.manoeuvre), on the paper's lab doorway: a thin wall at x = 0 with a 0.5 m gap, an F1/10
+(0.53 × 0.24 m, 0.08 m margin, a 0.6 m turning radius)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from agentd import manoeuvre
+from agentd.core.types import Footprint, Pose
+from agentd.planner.carpath import (
+    CURV_SHARES,
+    CURV_SLACK,
+    CarPath,
+    body_discs,
+    path_clear,
+    plan_car_path,
+)
+from agentd.planner.obstacles import outline_points
+from agentd.sim.runner import RunSpec, _world, run_trial
+
+FRONT, REAR, HW, MARGIN, KMAX = 0.265, -0.265, 0.12, 0.08, 1.68
+CAR = Footprint(0.53, 0.24)
+
+
+@pytest.fixture(scope="module")
+def lab_walls() -> np.ndarray:
+    w = _world("doorway-lab")
+    return w.cloud.near(0.0, 0.0, 10.0)
+
+
+def _car_outline(x: float, y: float, th: float, grow: float = 0.0) -> np.ndarray:
+    o = outline_points(Footprint(CAR.length + 2 * grow, CAR.width + 2 * grow), 0.03)
+    c, s = math.cos(th), math.sin(th)
+    return np.c_[x + c * o[:, 0] - s * o[:, 1], y + s * o[:, 0] + c * o[:, 1]]
+
+
+def _inflated_rect_min_dist(path: np.ndarray, pts: np.ndarray) -> float:
+    """The least distance (m) from any obstacle point to the car's physical rectangle over the
+    path's poses: exact geometry, independent of the search's discs and grid."""
+    best = math.inf
+    for x, y, th in path[:, :3]:
+        c, s = math.cos(th), math.sin(th)
+        d = pts - (x, y)
+        bx, by = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
+        dx = np.maximum(np.maximum(REAR - bx, bx - FRONT), 0.0)
+        dy = np.maximum(np.abs(by) - HW, 0.0)
+        best = min(best, float(np.min(np.hypot(dx, dy))))
+    return best
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    u=st.floats(-1.0, 1.0),
+    v=st.floats(-1.0, 1.0),
+    margin=st.floats(0.0, 0.2),
+    rho=st.floats(0.02, 0.1),
+)
+def test_the_discs_cover_the_inflated_body_and_little_more(
+    u: float, v: float, margin: float, rho: float
+) -> None:
+    centres = body_discs(FRONT, REAR, HW, margin, rho)
+    # any point of the rectangle inflated by the margin (corners included) is in a disc
+    px = 0.5 * (FRONT + REAR) + u * (0.5 * (FRONT - REAR) + margin)
+    py = v * (HW + margin)
+    assert float(np.min(np.hypot(px - centres[:, 0], py - centres[:, 1]))) <= rho + 1e-9
+    # and the discs reach at most 0.3·rho beyond it
+    assert np.all(centres[:, 0] + rho <= FRONT + margin + 0.3 * rho)
+    assert np.all(centres[:, 0] - rho >= REAR - margin - 0.3 * rho)
+    assert np.all(np.abs(centres[:, 1]) + rho <= HW + margin + 0.3 * rho)
+
+
+def test_a_path_from_the_arc_threads_the_gap_and_turns_past_a_parked_car(lab_walls: np.ndarray) -> None:
+    # the failure of doorway-lab trial 10 before the search: a car parked at the middle goal (here
+    # 5 cm beyond it, its outline grown by the 0.1 m robot margin), the next one bound for the goal
+    # beside it must start its turn as soon as its body is through
+    parked = _car_outline(1.25, 0.0, 0.0, grow=0.1)
+    obstacles = np.vstack((lab_walls, parked))
+    path = plan_car_path(
+        (-1.54, -0.94, math.radians(31.4)), (1.2, -0.85), 0.15, obstacles, FRONT, REAR, HW, MARGIN, KMAX
+    )
+    assert path is not None
+    poses = path.poses
+    assert math.hypot(poses[-1, 0] - 1.2, poses[-1, 1] + 0.85) <= 0.15
+    # through the gap, nowhere else across the wall
+    cross = np.flatnonzero(np.diff(np.sign(poses[:, 0])) != 0)
+    assert cross.size >= 1 and all(abs(poses[i, 1]) < 0.25 for i in cross)
+    # the margin kept, in exact geometry (the grid's 2.5 cm cells allowed for)
+    assert _inflated_rect_min_dist(poses, obstacles) >= MARGIN - 0.02
+    # curvatures within the usable limit, and steering by at most one step between primitives of
+    # one gear (the servo's rate)
+    shares = np.round(poses[:, 4] / (CURV_SLACK * KMAX), 6)
+    assert set(shares) <= set(CURV_SHARES)
+    idx = np.searchsorted(CURV_SHARES, shares)
+    same_gear = poses[1:, 3] == poses[:-1, 3]
+    assert np.all(np.abs(np.diff(idx))[same_gear] <= 1)
+
+
+def test_a_car_nose_on_to_the_wall_beside_the_gap_backs_up_first(lab_walls: np.ndarray) -> None:
+    start = (-0.45, 0.42, 0.0)  # beside the upper jamb, facing the wall: no forward way in
+    assert (
+        plan_car_path(start, (1.2, 0.0), 0.15, lab_walls, FRONT, REAR, HW, MARGIN, KMAX, reverse=False)
+        is None
+    )
+    path = plan_car_path(start, (1.2, 0.0), 0.15, lab_walls, FRONT, REAR, HW, MARGIN, KMAX)
+    assert path is not None
+    assert path.gear(0) == -1 and path.cusps >= 1
+    assert _inflated_rect_min_dist(path.poses, lab_walls) >= MARGIN - 0.02
+
+
+def test_no_path_into_a_closed_room(lab_walls: np.ndarray) -> None:
+    # the gap closed by a car standing in it: the goal behind the wall is out of reach
+    blocker = _car_outline(0.0, 0.0, math.pi / 2, grow=0.1)
+    obstacles = np.vstack((lab_walls, blocker))
+    assert plan_car_path((-1.5, 0.0, 0.0), (1.2, 0.0), 0.15, obstacles, FRONT, REAR, HW, MARGIN, KMAX) is None
+
+
+def _synthetic() -> CarPath:
+    # 0 → 3 backing along −x, then 3 → 6 forward along +y (a cusp at index 3)
+    poses = np.array(
+        [
+            [0.0, 0.0, 0.0, -1, 0.0],
+            [-0.2, 0.0, 0.0, -1, 0.0],
+            [-0.4, 0.0, 0.0, -1, 0.0],
+            [-0.6, 0.0, 0.0, -1, 0.0],
+            [-0.6, 0.2, math.pi / 2, 1, 0.0],
+            [-0.6, 0.4, math.pi / 2, 1, 0.0],
+            [-0.6, 0.6, math.pi / 2, 1, 0.0],
+        ]
+    )
+    return CarPath(poses, (-0.6, 0.6))
+
+
+def test_path_stretches_cusps_and_tracking() -> None:
+    p = _synthetic()
+    assert p.cusps == 1
+    assert p.gear(0) == -1 and p.gear(3) == 1
+    assert p.segment_end(0) == 3 and p.segment_end(2) == 3 and p.segment_end(3) == 6
+    assert p.segment_start(2) == 0 and p.segment_start(4) == 3
+    assert p.left(0) == pytest.approx(0.6) and p.left(3) == pytest.approx(0.6)
+    # progress never passes the cusp, however near the later stretch the car is
+    k, d = p.track(np.array([-0.6, 0.5]), 1)
+    assert k == 3 and d == pytest.approx(0.5)
+    assert np.allclose(p.carrot(0, 0.3), (-0.4, 0.0)) and np.allclose(p.carrot(1, 5.0), (-0.6, 0.0))
+
+
+def test_path_clear_sees_a_robot_that_stopped_on_the_path() -> None:
+    p = _synthetic()
+    assert path_clear(p, 3, np.zeros((0, 2)), FRONT, REAR, HW, MARGIN)
+    assert not path_clear(p, 3, _car_outline(-0.6, 0.5, 0.0), FRONT, REAR, HW, MARGIN)
+    assert path_clear(p, 3, _car_outline(1.5, 0.5, 0.0), FRONT, REAR, HW, MARGIN)
+
+
+def test_tracking_steers_back_onto_the_path_in_both_gears() -> None:
+    straight = CarPath(np.array([[0.0, 0.0, 0.0, 1, 0.0], [1.0, 0.0, 0.0, 1, 0.0]]), (1.0, 0.0))
+    on = manoeuvre.track_curvature(straight, 0, Pose(0.0, 0.0, 0.0), 1, KMAX)
+    left_of = manoeuvre.track_curvature(straight, 0, Pose(0.0, 0.1, 0.0), 1, KMAX)
+    assert on == 0.0 and left_of < 0.0  # driving forward, a car left of its path turns right
+    # backing along a path that runs toward −x (heading 0), 0.1 m left of it: driven backwards on
+    # the commanded curvature the car converges onto the path
+    back = CarPath(np.array([[0.0, 0.0, 0.0, -1, 0.0], [-1.0, 0.0, 0.0, -1, 0.0]]), (-1.0, 0.0))
+    kb = manoeuvre.track_curvature(back, 0, Pose(0.0, 0.1, 0.0), -1, KMAX)
+    # steps of 0.05 m back (v < 0, so the heading turns by −0.05·κ per step)
+    x, y, th = 0.0, 0.1, 0.0
+    for _ in range(40):
+        th += -0.05 * kb
+        x, y = x - 0.05 * math.cos(th), y - 0.05 * math.sin(th)
+        kb = manoeuvre.track_curvature(back, 0, Pose(x, y, th), -1, KMAX)
+    assert abs(y) < 0.03
+    assert abs(manoeuvre.track_curvature(straight, 0, Pose(0.0, 5.0, 0.0), 1, KMAX)) == KMAX
+
+
+@pytest.mark.parametrize("trial", [10, 12, 13])
+def test_doorway_lab_trials_that_failed_before_the_search_succeed(trial: int) -> None:
+    # at 1d0c3d9 trials 10 and 12 timed out (a car trapped beside the parked ones after the gap)
+    # and 13 ended by the deadlock rule (the first car across the gap's axis at 60°)
+    m, _ = run_trial(RunSpec("doorway-lab", 3, trials=25, seed=1), trial)
+    assert m["success"] == 1.0 and m["collisions"] == 0.0
