@@ -10,12 +10,14 @@ One cycle:
 
 1. global plan: A* on the navigation graph (replanned only when the goal changes or the robot
    strays more than ``max_plan_deviation`` from the plan);
-2. pure-pursuit carrot on the plan;
+2. pure-pursuit carrot on the plan (a car near a tight gap: the carrot of the path it searched,
+   :mod:`agentd.manoeuvre`);
 3. top level: the priority policy of the named planner gives a speed cap (``only-local``: none);
 4. bottom level: constant-curvature arc rollouts against walls and other robots, scored by the
    named critics, the best within the dynamic window; the 1-D time-optimal speed controller under
    the (σ-constrained) speed limit; halt when no arc is free. The exceptions (make way, turn in
-   place, detour, back off) are the recovery manoeuvres of :mod:`agentd.recovery`; a robot the
+   place, detour, back off) are the recovery manoeuvres of :mod:`agentd.recovery`; a car with a
+   searched path drives that path (:func:`agentd.manoeuvre.follow`); a robot the
    top level tells to stand aside (:mod:`agentd.priority.aside`) drives to its holding spot
    instead of the carrot and waits there facing the lane (:attr:`Hold.lane`).
 """
@@ -419,6 +421,8 @@ LINEUP_AHEAD = 1.0  # m: the look-ahead along that segment's axis while lining u
 LINEUP_SPEED = 1.0  # m/s: how fast a car may go while lining up
 LINEUP_HORIZON = 2.5  # m of plan: how far ahead a car looks for a segment to line up with
 TURN_CREEP = 0.3  # m/s: a robot may always go this fast while its yaw rate catches up with an arc
+
+
 def _face_away_from_zones(obs: Observation) -> float | None:
     """Heading error (rad) to turn a parked robot by so that it faces away from the conflict zones
     near it, or None when it already does (or is near none, or cannot turn in place).

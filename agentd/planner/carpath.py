@@ -61,7 +61,7 @@ TRACK_SLACK = 0.0  # m: searched paths keep this much beyond the margin, for tra
 _Node = tuple[float, float, float, float, int, int, int]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # holds an array: compared (and hashed) by identity
 class CarPath:
     """A searched path (map frame): poses (K, 5) ``x, y, θ, gear, curvature`` every ``STEP`` m of
     travel from the start, ``gear`` +1 where the car drives forward into that pose and −1 where it
