@@ -39,6 +39,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from agentd.core.geometry import to_map
 
 RES = 0.02  # m: clearance grid resolution
 CELL = 0.1  # m: the lattice on which search states are merged
@@ -70,11 +74,6 @@ class CarPath:
 
     poses: np.ndarray
     goal: tuple[float, float]
-
-    @property
-    def length(self) -> float:
-        """Path length (m)."""
-        return float(np.sum(np.hypot(*np.diff(self.poses[:, :2], axis=0).T)))
 
     @property
     def cusps(self) -> int:
@@ -167,18 +166,20 @@ class ClearanceGrid:
         else:
             self.dist = ndimage.distance_transform_edt(free) * res
 
+        # the lookup copy: its outermost cells blocked, so that points outside the window,
+        # clipped onto them, are never free (the search stays inside the window)
+        self._blocked_edge = self.dist.copy()
+        self._blocked_edge[0, :] = self._blocked_edge[-1, :] = 0.0
+        self._blocked_edge[:, 0] = self._blocked_edge[:, -1] = 0.0
+
     def at(self, xy: np.ndarray) -> np.ndarray:
-        """Clearance (m) at points (..., 2); 0 outside the window (the search stays inside it)."""
-        ij = np.floor((xy - self.lo) / self.res + 0.5).astype(int)
-        inside = (
-            (ij[..., 0] >= 0)
-            & (ij[..., 0] < self.shape[0])
-            & (ij[..., 1] >= 0)
-            & (ij[..., 1] < self.shape[1])
-        )
-        out = np.zeros(ij.shape[:-1])
-        out[inside] = self.dist[ij[inside][:, 0], ij[inside][:, 1]]
-        return out
+        """Clearance (m) at points (..., 2) of the nearest cell; 0 outside the window."""
+        dist = self._blocked_edge
+        i = np.floor((xy[..., 0] - self.lo[0]) / self.res + 0.5).astype(np.intp)
+        j = np.floor((xy[..., 1] - self.lo[1]) / self.res + 0.5).astype(np.intp)
+        return dist[
+            np.minimum(np.maximum(i, 0), dist.shape[0] - 1), np.minimum(np.maximum(j, 0), dist.shape[1] - 1)
+        ]
 
 
 def _heuristic(grid: ClearanceGrid, goal: np.ndarray, radius: float) -> tuple[np.ndarray, float]:
@@ -188,24 +189,27 @@ def _heuristic(grid: ClearanceGrid, goal: np.ndarray, radius: float) -> tuple[np
     # a lattice point stands for the cell around it: a disc fits somewhere in the cell if it fits
     # at the point relaxed by half the cell's diagonal (so a gap narrower than a cell stays open)
     free = grid.dist[::step, ::step] >= radius - grid.res * step / math.sqrt(2)
-    h = np.full(free.shape, np.inf)
     cell = grid.res * step
-    gi, gj = np.floor((goal - grid.lo) / cell + 0.5).astype(int)
-    gi = min(max(int(gi), 0), free.shape[0] - 1)
-    gj = min(max(int(gj), 0), free.shape[1] - 1)
-    h[gi, gj] = 0.0
-    heap = [(0.0, gi, gj)]
-    moves = [(di, dj, cell * math.hypot(di, dj)) for di in (-1, 0, 1) for dj in (-1, 0, 1) if di or dj]
     ni, nj = free.shape
-    while heap:
-        d, i, j = heapq.heappop(heap)
-        if d > h[i, j]:
-            continue
-        for di, dj, w in moves:
-            a, b = i + di, j + dj
-            if 0 <= a < ni and 0 <= b < nj and free[a, b] and d + w < h[a, b]:
-                h[a, b] = d + w
-                heapq.heappush(heap, (d + w, a, b))
+    goal_ij = np.floor((goal - grid.lo) / cell + 0.5).astype(int)
+    g = int(min(max(goal_ij[0], 0), ni - 1)) * nj + int(min(max(goal_ij[1], 0), nj - 1))
+    # the 8-connected lattice over the free cells (and from the goal's cell, free or not)
+    node = np.arange(ni * nj).reshape(ni, nj)
+    usable = free.copy().ravel()
+    usable[g] = True
+    usable = usable.reshape(ni, nj)
+    rows, cols, weights = [], [], []
+    for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = node[max(0, -di) : ni - max(0, di), max(0, -dj) : nj - max(0, dj)]
+        b = node[max(0, di) : ni + min(0, di) or None, max(0, dj) : nj + min(0, dj) or None]
+        ok = usable.ravel()[a] & usable.ravel()[b] & (free.ravel()[a] | free.ravel()[b])
+        rows.append(a[ok])
+        cols.append(b[ok])
+        weights.append(np.full(int(ok.sum()), cell * math.hypot(di, dj)))
+    graph = csr_matrix(
+        (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(ni * nj,) * 2
+    )
+    h = dijkstra(graph, directed=False, indices=g).reshape(ni, nj)
     return h, cell
 
 
@@ -254,11 +258,7 @@ def plan_car_path(
     def slack(x: float, y: float, th: float, discs: np.ndarray) -> float:
         """The least clearance (m) of the discs at pose (x, y, θ) beyond their radius (< 0: the
         covered rectangle reaches an obstacle)."""
-        c, s_ = math.cos(th), math.sin(th)
-        pts = np.column_stack(
-            (x + c * discs[:, 0] - s_ * discs[:, 1], y + s_ * discs[:, 0] + c * discs[:, 1])
-        )
-        return float(np.min(grid.at(pts))) - DISC
+        return float(np.min(grid.at(to_map(discs, x, y, th)))) - DISC
 
     # a start within the margin (beside a jamb) may, for its first ``RELAX_LEN`` m, go as deep into
     # the margin as it is, no deeper, with its bare body clear (as the arcs judge the margin), or
@@ -292,9 +292,6 @@ def plan_car_path(
         return np.stack((px, py), axis=-1).reshape(2, n_c, -1, 2)
 
     discs, discs_bare = placed(inflated), placed(bare)
-    dist = grid.dist.copy()
-    dist[0, :] = dist[-1, :] = dist[:, 0] = dist[:, -1] = 0.0  # outside the window: blocked
-    look = (dist, grid.res, float(grid.lo[0]), float(grid.lo[1]))
     bins = HEADING_BINS / (2 * math.pi)
 
     def key(x: float, y: float, th: float, c: int, gear: int) -> tuple[int, int, int, int, int]:
@@ -326,11 +323,11 @@ def plan_car_path(
         cos_t, sin_t = math.cos(th), math.sin(th)
 
         if relax and depth[n] * STEP < RELAX_LEN:
-            ok = (_clearance(look, discs[gidx, cidx], x, y, cos_t, sin_t) >= DISC + floor0 - 1e-3) & (
-                _clearance(look, discs_bare[gidx, cidx], x, y, cos_t, sin_t) >= DISC
+            ok = (_clearance(grid, discs[gidx, cidx], x, y, cos_t, sin_t) >= DISC + floor0 - 1e-3) & (
+                _clearance(grid, discs_bare[gidx, cidx], x, y, cos_t, sin_t) >= DISC
             )
         else:
-            ok = _clearance(look, discs[gidx, cidx], x, y, cos_t, sin_t) >= DISC
+            ok = _clearance(grid, discs[gidx, cidx], x, y, cos_t, sin_t) >= DISC
         ends = prim[gidx, cidx, -1].tolist()  # (M, 3)
         for m in np.flatnonzero(ok).tolist():
             gear, c = moves[m]
@@ -354,22 +351,13 @@ def plan_car_path(
 
 
 def _clearance(
-    look: tuple[np.ndarray, float, float, float],
-    d: np.ndarray,
-    x: float,
-    y: float,
-    cos_t: float,
-    sin_t: float,
+    grid: ClearanceGrid, d: np.ndarray, x: float, y: float, cos_t: float, sin_t: float
 ) -> np.ndarray:
-    """The least clearance (M,) of disc centres (M, K, 2) given in the frame of the pose (x, y) with
-    heading cos/sin ``cos_t``/``sin_t``, from the bordered distance grid ``look`` = (distances,
-    resolution, x and y of its first cell); indices outside the grid land on its blocked border."""
-    dist, res, lo_x, lo_y = look
+    """The least clearance (M,) of disc centres (M, K, 2) given in the frame of the pose (x, y)
+    whose heading has cosine and sine ``cos_t``, ``sin_t``."""
     wx = x + cos_t * d[..., 0] - sin_t * d[..., 1]
     wy = y + sin_t * d[..., 0] + cos_t * d[..., 1]
-    ii = np.minimum(np.maximum(np.floor((wx - lo_x) / res + 0.5).astype(np.intp), 0), dist.shape[0] - 1)
-    jj = np.minimum(np.maximum(np.floor((wy - lo_y) / res + 0.5).astype(np.intp), 0), dist.shape[1] - 1)
-    return dist[ii, jj].min(axis=1)
+    return grid.at(np.stack((wx, wy), axis=-1)).min(axis=1)
 
 
 def _trace(nodes: list[_Node], n: int, curvs: np.ndarray) -> np.ndarray:
