@@ -195,11 +195,16 @@ def _obstacle_points(obs: Observation, reach: float) -> tuple[np.ndarray, np.nda
 
 
 def _robot_points(
-    obs: Observation, reach: float, moving: bool | None = None, grow: bool = True
+    obs: Observation,
+    reach: float,
+    moving: bool | None = None,
+    grow: bool = True,
+    unpredicted: frozenset[str] = frozenset(),
 ) -> tuple[np.ndarray, np.ndarray]:
     """The other robots' outline points (map frame) within about ``reach`` metres: (now, predicted
     along their observed velocity), grown by the robot margin (unless not ``grow``); with
-    ``moving`` only the robots faster (True) or slower (False) than ``manoeuvre.STILL``."""
+    ``moving`` only the robots faster (True) or slower (False) than ``manoeuvre.STILL``. The robots
+    ``unpredicted`` (ids) count where they are now only, not where their velocity would take them."""
     own = obs.own.pose
     spacing = obs.spec.config.planner.point_spacing
     horizon = obs.spec.config.planner.prediction_horizon
@@ -214,7 +219,26 @@ def _robot_points(
         return np.zeros((0, 2)), np.zeros((0, 2))
     near = [_brought_forward(o, obs.t - o.stamp - obs.dt) for o in near]
     grown = obs.spec.config.planner.robot_margin if grow else 0.0
-    return robots_points(near, spacing, horizon, inflate=grown)
+    if not unpredicted:
+        return robots_points(near, spacing, horizon, inflate=grown)
+    own_way = [o for o in near if o.robot_id not in unpredicted]
+    now, ahead = robots_points(own_way, spacing, horizon, inflate=grown)
+    held, _ = robots_points([o for o in near if o.robot_id in unpredicted], spacing, 0.0, inflate=grown)
+    return (np.concatenate([now, held]) if len(held) else now), ahead
+
+
+def _later_turns(prio: object, me: str) -> frozenset[str]:
+    """The robots after ``me`` in the turn order σ of any conflict ``me`` is in (from the priority
+    memory's σ views; none for a planner without σ). Their speed caps hold them back for ``me``:
+    a car driving its searched path counts them where they are, not where they are heading
+    (doorway-lab seed 1, trial 3: the first car stopped for the predicted paths of the two cars
+    behind it, which were about to brake for their stop lines, and lost its turn)."""
+    views = getattr(prio, "sigma_views", None) or {}
+    out: set[str] = set()
+    for order in views.values():
+        if me in order:
+            out.update(order[order.index(me) + 1 :])
+    return frozenset(out)
 
 
 def _in_body(points: np.ndarray, pose: Pose) -> np.ndarray:
@@ -296,6 +320,9 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         memory = replace(memory, car=car)
         if car.path is not None:
             target_map, path_heading = manoeuvre.carrot(car)
+            # LINEUP_SPEED is for lining up on arcs; a searched path was checked in exact geometry,
+            # and follow() keeps to the speeds its curvature allows
+            lineup_cap = math.inf
     memory = replace(memory, plan=plan, plan_goal=goal, progress=progress)
 
     # 3. top level: speed cap from the priority policy
@@ -339,7 +366,8 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     if hold is None and rejoin is None and memory.car.path is not None and not backing_off:
         reach = stopping_distance(v, lim.max_decel) + spec.footprint.radius + pcfg.obstacle_margin + 0.5
         still, _ = _robot_points(obs, reach, moving=False, grow=False)
-        moving, moving_ahead = _robot_points(obs, reach, moving=True)
+        later = _later_turns(memory.priority, own.robot_id)
+        moving, moving_ahead = _robot_points(obs, reach, moving=True, unpredicted=later)
         pts = (_in_body(p, own.pose) for p in (still, moving, moving_ahead))
         step = manoeuvre.follow(obs, memory, cap, *pts)
         if step is not None:

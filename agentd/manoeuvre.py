@@ -210,10 +210,11 @@ def follow(
     contact only (the search kept the margin: tracking errors must not pin the car on it),
     against the robots standing still (``still``, bare outlines) with the robot margin as a soft
     band (the car may move along it or out, never deeper in), and against the ``moving`` robots
-    (grown by the robot margin; ``moving_ahead`` where they are predicted to be), which the search
-    did not see, with the obstacle margin too. A car with less than ``MIN_FREE`` m free does not
-    creep on; pinned so for ``PINNED_WALL_S`` (by a wall or a robot standing still) or
-    ``PINNED_ROBOT_S`` (a moving robot) it drops the path and searches again."""
+    (grown by the robot margin; ``moving_ahead`` where they are predicted to be, which leaves out
+    the robots after this one in σ), which the search did not see, with the obstacle margin too.
+    A car with less than ``MIN_FREE`` m free does not creep on; pinned so for ``PINNED_WALL_S``
+    (by a wall or a robot standing still) or ``PINNED_ROBOT_S`` (a moving robot) it drops the
+    path and searches again."""
     car: CarPathState = memory.car
     path, k = car.path, car.k
     if path is None:

@@ -400,3 +400,40 @@ def test_a_pinned_car_backs_out_past_a_wall_beside_its_margin() -> None:
     cmd, mem = decide(observe(spec, Pose(x, 2.0, 0.0), (9.95, 2.0), w), Memory())
     assert mem.status != "backing-off"
     assert cmd.vx >= 0.0
+
+
+def test_robots_after_this_one_in_sigma_count_where_they_are_not_where_they_head() -> None:
+    from agentd.agent import _later_turns, _robot_points
+    from agentd.priority.policy import PriorityMemory
+
+    prio = PriorityMemory(sigma_views={"door": ("r1", "r0", "r2"), "hall": ("r3", "r0")})
+    assert _later_turns(prio, "r0") == frozenset({"r2"})
+    assert _later_turns(prio, "r1") == frozenset({"r0", "r2"})
+    assert _later_turns(prio, "r9") == frozenset()
+    assert _later_turns(None, "r0") == frozenset()  # a planner without σ
+
+    me = spec_of("snupi", "f110")
+    other = spec_of("snupi", "f110", rid="r2")
+    fast = state(other, Pose(3.0, 2.0, 0.0), Twist(1.5, 0.0, 0.0))
+    obs = observe(me, Pose(2.0, 1.0, 0.0), (8.0, 2.0), others=(fast,))
+    now, ahead = _robot_points(obs, 5.0, moving=True)
+    held_now, held_ahead = _robot_points(obs, 5.0, moving=True, unpredicted=frozenset({"r2"}))
+    assert len(ahead) > 0 and len(held_ahead) == 0  # no prediction for a robot that gives way
+    assert np.array_equal(np.sort(held_now, axis=0), np.sort(now, axis=0))  # where it is still counts
+
+
+@pytest.mark.parametrize(("trial", "makespan_before"), [(2, 14.65), (3, 5.35)])
+def test_lab_cars_keep_their_turn_and_drive_a_searched_path_at_full_speed(
+    trial: int, makespan_before: float
+) -> None:
+    # doorway-lab seed 1 at 0a91cd2: in trial 3 the first car stopped for the predicted paths of the
+    # cars behind it in σ and lost its turn; every car was held to LINEUP_SPEED (1.0 m/s) on its path
+    from agentd.agent import LINEUP_SPEED
+    from agentd.sim.runner import RunSpec, run_trial
+
+    m, rec = run_trial(RunSpec("doorway-lab", 3, trials=25, seed=1), trial, keep_record=True)
+    assert m["success"] == 1.0 and m["collisions"] == 0
+    assert rec is not None
+    in_gap = np.abs(rec.poses[..., 0]) < 0.3  # the 2 cm wall at x = 0
+    assert float(np.max(np.where(in_gap, rec.speeds, 0.0))) > LINEUP_SPEED + 0.2
+    assert m["makespan_s"] < makespan_before
