@@ -332,12 +332,14 @@ def back_off(
 
 
 def rear_free(pts: np.ndarray, spec: RobotSpec, margin: float) -> float:
-    """Free distance (m) straight backwards for the footprint inflated by ``margin`` (body frame)."""
+    """Free distance (m) straight backwards for the footprint inflated by ``margin`` (body frame):
+    negative when a point behind the body already lies inside the margin band (it counts: a robot
+    backing off must not ignore what is already that close behind it)."""
     if pts.size == 0:
         return math.inf
     rear = spec.footprint.rear - margin
     w = spec.footprint.half_width + margin
-    behind = (pts[:, 0] <= rear) & (np.abs(pts[:, 1]) <= w)
+    behind = (pts[:, 0] <= spec.footprint.rear) & (np.abs(pts[:, 1]) <= w)
     if not behind.any():
         return math.inf
     return float(np.min(rear - pts[behind, 0]))

@@ -437,3 +437,45 @@ def test_lab_cars_keep_their_turn_and_drive_a_searched_path_at_full_speed(
     in_gap = np.abs(rec.poses[..., 0]) < 0.3  # the 2 cm wall at x = 0
     assert float(np.max(np.where(in_gap, rec.speeds, 0.0))) > LINEUP_SPEED + 0.2
     assert m["makespan_s"] < makespan_before
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_what_is_already_inside_the_margin_behind_a_robot_counts_for_backing(kind: str) -> None:
+    from agentd.recovery import rear_free
+
+    spec = spec_of("snupi", kind)
+    fp, margin = spec.footprint, spec.config.planner.obstacle_margin
+    inside_band = np.array([[fp.rear - 0.5 * margin, 0.0]])  # behind the body, within its margin
+    assert rear_free(inside_band, spec, margin) == pytest.approx(-0.5 * margin)
+    assert rear_free(inside_band, spec, 0.0) == pytest.approx(0.5 * margin)  # physically free
+    farther = np.array([[fp.rear - margin - 0.3, 0.0]])
+    assert rear_free(farther, spec, margin) == pytest.approx(0.3)
+    beside = np.array([[fp.rear - 0.05, fp.half_width + margin + 0.05]])  # off to the side
+    assert rear_free(beside, spec, margin) == math.inf
+    inside_body = np.array([[0.0, 0.0]])  # not behind the body
+    assert rear_free(inside_body, spec, margin) == math.inf
+
+
+def test_a_car_backing_off_stops_for_a_robot_already_inside_its_margin_behind() -> None:
+    # doorway-lab seed 1 trial 17 under a variant (stopping points of the cars ahead as search
+    # obstacles): a car through the gap backed off, straight, into the car waiting at the gap mouth,
+    # whose grown outline lay inside its 0.08 m margin behind it, which the rear check ignored
+    from agentd.agent import Near, _obstacle_points
+    from agentd.core.geometry import to_body
+    from agentd.recovery import back_off
+
+    spec = spec_of("snupi", "f110", rid="r2")
+    # (the lab poses moved to the middle of the 10 m × 4 m box, away from its walls)
+    waiting = state(spec_of("snupi", "f110", rid="r0"), Pose(4.73, 1.979, math.radians(4.0)))
+    pose = Pose(5.40, 2.031, math.radians(5.2))
+    obs = observe(spec, pose, (6.2, 2.85), others=(waiting,), t=3.75)
+    now, ahead = _obstacle_points(obs, 2.0)
+    near = Near.of(to_body(now, pose.x, pose.y, pose.theta), to_body(ahead, pose.x, pose.y, pose.theta))
+    for memory in (Memory(backup_until=5.0), Memory()):  # under way, or about to start (pinned)
+        step, _ = back_off(obs, memory, near, 0.5, pinned=True)
+        assert step is None or step[0].vx >= 0.0  # no backing into it
+    clear = observe(spec, pose, (6.2, 2.85), t=3.75)  # the same with nobody behind: it backs off
+    now, ahead = _obstacle_points(clear, 2.0)
+    near = Near.of(to_body(now, pose.x, pose.y, pose.theta), to_body(ahead, pose.x, pose.y, pose.theta))
+    step, _ = back_off(clear, Memory(backup_until=5.0), near, 0.5, pinned=True)
+    assert step is not None and step[0].vx < 0.0
