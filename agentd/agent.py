@@ -221,10 +221,11 @@ def _robot_points(
     grown = obs.spec.config.planner.robot_margin if grow else 0.0
     if not unpredicted:
         return robots_points(near, spacing, horizon, inflate=grown)
-    own_way = [o for o in near if o.robot_id not in unpredicted]
-    now, ahead = robots_points(own_way, spacing, horizon, inflate=grown)
-    held, _ = robots_points([o for o in near if o.robot_id in unpredicted], spacing, 0.0, inflate=grown)
-    return (np.concatenate([now, held]) if len(held) else now), ahead
+    predicted = [o for o in near if o.robot_id not in unpredicted]
+    held = [o for o in near if o.robot_id in unpredicted]
+    now, ahead = robots_points(predicted, spacing, horizon, inflate=grown)
+    held_now, _ = robots_points(held, spacing, 0.0, inflate=grown)
+    return (np.concatenate([now, held_now]) if len(held_now) else now), ahead
 
 
 def _later_turns(prio: object, me: str) -> frozenset[str]:

@@ -332,14 +332,21 @@ def back_off(
 
 
 def rear_free(pts: np.ndarray, spec: RobotSpec, margin: float) -> float:
-    """Free distance (m) straight backwards for the footprint inflated by ``margin`` (body frame):
-    negative when a point behind the body already lies inside the margin band (it counts: a robot
-    backing off must not ignore what is already that close behind it)."""
+    """Free distance (m) straight backwards for the footprint inflated by ``margin`` (body frame).
+
+    For a car it is negative when a point behind the body already lies inside the margin band:
+    a car's back-off is a long counter-steered reverse that it always finishes, and it must not
+    ignore what is already that close behind it (a car through the lab gap backed on into the car
+    waiting at the gap mouth, 4 cm inside its margin). For a robot that turns in place such points
+    are still left out: counting them too changed the two-way rows trial by trial and brought a
+    contact into intersection-4way 5 (trial 19, a fast robot passing one that turns), so that is
+    left until that contact is understood."""
     if pts.size == 0:
         return math.inf
     rear = spec.footprint.rear - margin
     w = spec.footprint.half_width + margin
-    behind = (pts[:, 0] <= spec.footprint.rear) & (np.abs(pts[:, 1]) <= w)
+    edge = rear if spec.can_turn_in_place else spec.footprint.rear
+    behind = (pts[:, 0] <= edge) & (np.abs(pts[:, 1]) <= w)
     if not behind.any():
         return math.inf
     return float(np.min(rear - pts[behind, 0]))

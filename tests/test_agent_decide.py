@@ -440,13 +440,16 @@ def test_lab_cars_keep_their_turn_and_drive_a_searched_path_at_full_speed(
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_what_is_already_inside_the_margin_behind_a_robot_counts_for_backing(kind: str) -> None:
+def test_what_is_already_inside_the_margin_behind_a_car_counts_for_backing(kind: str) -> None:
     from agentd.recovery import rear_free
 
     spec = spec_of("snupi", kind)
     fp, margin = spec.footprint, spec.config.planner.obstacle_margin
     inside_band = np.array([[fp.rear - 0.5 * margin, 0.0]])  # behind the body, within its margin
-    assert rear_free(inside_band, spec, margin) == pytest.approx(-0.5 * margin)
+    if spec.can_turn_in_place:  # left out for these (see rear_free)
+        assert rear_free(inside_band, spec, margin) == math.inf
+    else:
+        assert rear_free(inside_band, spec, margin) == pytest.approx(-0.5 * margin)
     assert rear_free(inside_band, spec, 0.0) == pytest.approx(0.5 * margin)  # physically free
     farther = np.array([[fp.rear - margin - 0.3, 0.0]])
     assert rear_free(farther, spec, margin) == pytest.approx(0.3)
