@@ -54,6 +54,7 @@ from agentd.recovery import (
     rotate_command,
     rotation_free,
     turn_in_place,
+    turns_around,
 )
 
 
@@ -228,20 +229,6 @@ def _robot_points(
     return (np.concatenate([now, held_now]) if len(held_now) else now), ahead
 
 
-def _later_turns(prio: object, me: str) -> frozenset[str]:
-    """The robots after ``me`` in the turn order σ of any conflict ``me`` is in (from the priority
-    memory's σ views; none for a planner without σ). Their speed caps hold them back for ``me``:
-    a car driving its searched path counts them where they are, not where they are heading
-    (doorway-lab seed 1, trial 3: the first car stopped for the predicted paths of the two cars
-    behind it, which were about to brake for their stop lines, and lost its turn)."""
-    views = getattr(prio, "sigma_views", None) or {}
-    out: set[str] = set()
-    for order in views.values():
-        if me in order:
-            out.update(order[order.index(me) + 1 :])
-    return frozenset(out)
-
-
 def _in_body(points: np.ndarray, pose: Pose) -> np.ndarray:
     """Map-frame points (K, 2) in the body frame of ``pose`` (m)."""
     return to_body(points, pose.x, pose.y, pose.theta) if len(points) else np.zeros((0, 2))
@@ -367,7 +354,10 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     if hold is None and rejoin is None and memory.car.path is not None and not backing_off:
         reach = stopping_distance(v, lim.max_decel) + spec.footprint.radius + pcfg.obstacle_margin + 0.5
         still, _ = _robot_points(obs, reach, moving=False, grow=False)
-        later = _later_turns(memory.priority, own.robot_id)
+        # the robots after it in σ: their caps hold them back for it, so they count where they are,
+        # not where they head (doorway-lab seed 1, trial 3: the first car stopped for the predicted
+        # paths of the two cars behind it, about to brake for their stop lines, and lost its turn)
+        _, later = turns_around(memory.priority, own.robot_id)
         moving, moving_ahead = _robot_points(obs, reach, moving=True, unpredicted=later)
         pts = (_in_body(p, own.pose) for p in (still, moving, moving_ahead))
         step = manoeuvre.follow(obs, memory, cap, *pts)

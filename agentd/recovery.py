@@ -113,18 +113,26 @@ def waiting_turn(memory: Memory) -> bool:
     return bool(sigma) and max(sigma.values()) > 1
 
 
+def turns_around(prio: object, me: str) -> tuple[frozenset[str], frozenset[str]]:
+    """The robots before and after ``me`` in the turn order σ of any conflict ``me`` is in (from
+    the priority memory's σ views; none for a planner without σ)."""
+    views = getattr(prio, "sigma_views", None) or {}
+    before: set[str] = set()
+    after: set[str] = set()
+    for order in views.values():
+        if me in order:
+            k = order.index(me)
+            before.update(order[:k])
+            after.update(order[k + 1 :])
+    return frozenset(before), frozenset(after)
+
+
 def in_the_way(obs: Observation, memory: Memory) -> bool:
     """True if a robot ahead of this one in σ (at a zone where this one waits) moves toward it and
     this one stands in its lane: within ``MAKE_WAY_DIST`` ahead of it (``MAKE_WAY_NEAR`` ahead of
     its heading if it stands) and closer to its line of travel than their half widths plus
     margins (map frame)."""
-    prio = memory.priority
-    views = getattr(prio, "sigma_views", None) or {}
-    sigma = getattr(prio, "sigma", None) or {}
-    first: set[str] = set()
-    for zone, order in views.items():
-        turn = sigma.get(zone, 1)
-        first.update(order[: turn - 1])
+    first, _ = turns_around(memory.priority, obs.own.robot_id)
     if not first:
         return False
     own = obs.own

@@ -403,14 +403,15 @@ def test_a_pinned_car_backs_out_past_a_wall_beside_its_margin() -> None:
 
 
 def test_robots_after_this_one_in_sigma_count_where_they_are_not_where_they_head() -> None:
-    from agentd.agent import _later_turns, _robot_points
+    from agentd.agent import _robot_points
     from agentd.priority.policy import PriorityMemory
+    from agentd.recovery import turns_around
 
     prio = PriorityMemory(sigma_views={"door": ("r1", "r0", "r2"), "hall": ("r3", "r0")})
-    assert _later_turns(prio, "r0") == frozenset({"r2"})
-    assert _later_turns(prio, "r1") == frozenset({"r0", "r2"})
-    assert _later_turns(prio, "r9") == frozenset()
-    assert _later_turns(None, "r0") == frozenset()  # a planner without σ
+    assert turns_around(prio, "r0") == (frozenset({"r1", "r3"}), frozenset({"r2"}))
+    assert turns_around(prio, "r1") == (frozenset(), frozenset({"r0", "r2"}))
+    assert turns_around(prio, "r9") == (frozenset(), frozenset())
+    assert turns_around(None, "r0") == (frozenset(), frozenset())  # a planner without σ
 
     me = spec_of("snupi", "f110")
     other = spec_of("snupi", "f110", rid="r2")
@@ -419,7 +420,10 @@ def test_robots_after_this_one_in_sigma_count_where_they_are_not_where_they_head
     now, ahead = _robot_points(obs, 5.0, moving=True)
     held_now, held_ahead = _robot_points(obs, 5.0, moving=True, unpredicted=frozenset({"r2"}))
     assert len(ahead) > 0 and len(held_ahead) == 0  # no prediction for a robot that gives way
-    assert np.array_equal(np.sort(held_now, axis=0), np.sort(now, axis=0))  # where it is still counts
+    def rows(p: np.ndarray) -> np.ndarray:  # the points as a sorted list of rows
+        return p[np.lexsort(p.T[::-1])]
+
+    assert np.array_equal(rows(held_now), rows(now))  # where it is still counts
 
 
 @pytest.mark.parametrize(("trial", "makespan_before"), [(2, 14.65), (3, 5.35)])
