@@ -46,6 +46,10 @@ REVERSE_CHECK = 0.3  # m of a car's curved back-off that must be free
 MAKE_WAY_DIST = 2.5  # m: a waiting robot this far ahead of an oncoming robot with the right of way backs off
 MAKE_WAY_SPEED = 0.3  # m/s: ... if that robot moves at least this fast
 MAKE_WAY_NEAR = 1.5  # m: ... or this far ahead of one that stands, facing it
+#: A pinned robot that cannot move sideways, turn or back off moves straight ahead or back, out of
+#: the disc it turns in, when at least this share of the way out lies along its axis (the first
+#: try, before backing off, asks for 0.5: an obstacle mostly abeam is not moved away from there).
+LAST_AXIAL = 0.1
 #: Turns in place (rad) a stuck robot considers for a detour, nearest first.
 ESCAPE_TURNS = tuple(math.radians(a) for a in (30.0, 55.0, 80.0))
 
@@ -304,7 +308,9 @@ def back_off(
     ``BACKUP_S`` with the wheels turned away from the carrot (a three-point turn), so that the next
     forward attempt faces the carrot better, where that curve is free (its front swings out: in a
     gap it would swing into the jamb) and else straighter. A car whose inflated rear is blocked
-    judges the way behind on its physical footprint: it can only back out."""
+    judges the way behind on its physical footprint: it can only back out. A robot that turns in
+    place but could neither turn, nor clear its turning disc, nor back off, tries last to clear the
+    disc straight ahead or back with the intruder mostly abeam (``LAST_AXIAL``)."""
     spec = obs.spec
     own = obs.own
     if not (memory.backup_until > obs.t or (pinned and max(own.twist.vx, 0.0) <= 0.05)):
@@ -336,6 +342,14 @@ def back_off(
         ), memory
     if memory.backup_until > obs.t:
         memory = replace(memory, backup_until=-math.inf)
+    # the last resort of a robot that turns in place: out of the turning disc along its axis even
+    # when the intruder is mostly abeam (hallway 5, trial 5: a Jackal facing away from the corridor
+    # mouth, another one 0.68 m off its flank nose-on to it, 0.12 m free behind that one; neither
+    # could turn, drive or back off, and they stood until the episode ended as a deadlock)
+    if spec.can_turn_in_place and abs(bearing) > 0.15 and max(own.twist.vx, 0.0) <= 0.05:
+        clear = clear_for_rotation(near.pts, spec, margin, LAST_AXIAL)
+        if clear is not None:
+            return (clear, replace(memory, status="clear-to-turn")), memory
     return None, memory
 
 
@@ -368,10 +382,11 @@ def rotation_free(pts: np.ndarray, spec: RobotSpec) -> bool:
     return bool(np.min(pts[:, 0] ** 2 + pts[:, 1] ** 2) > r * r)
 
 
-def clear_for_rotation(pts: np.ndarray, spec: RobotSpec, margin: float) -> Command | None:
+def clear_for_rotation(pts: np.ndarray, spec: RobotSpec, margin: float, axial: float = 0.5) -> Command | None:
     """A slow move straight away from the obstacles inside the disc the footprint sweeps turning in
     place, so that the robot can turn there: sideways and back for a holonomic robot, straight back
-    or ahead for one that cannot move sideways. None when no such move is free (body frame)."""
+    or ahead for one that cannot move sideways, if at least ``axial`` of the way out lies along
+    its axis. None when no such move is free (body frame)."""
     if pts.size == 0:
         return None
     r = spec.footprint.radius + 0.02
@@ -393,7 +408,7 @@ def clear_for_rotation(pts: np.ndarray, spec: RobotSpec, margin: float) -> Comma
         if abs(vy) > lim.max_lateral_speed:
             f = lim.max_lateral_speed / abs(vy)
             vx, vy = vx * f, vy * f
-    elif abs(ux) > 0.5:
+    elif abs(ux) > axial:
         vx, vy = math.copysign(speed, ux), 0.0
     else:
         return None
