@@ -46,10 +46,6 @@ REVERSE_CHECK = 0.3  # m of a car's curved back-off that must be free
 MAKE_WAY_DIST = 2.5  # m: a waiting robot this far ahead of an oncoming robot with the right of way backs off
 MAKE_WAY_SPEED = 0.3  # m/s: ... if that robot moves at least this fast
 MAKE_WAY_NEAR = 1.5  # m: ... or this far ahead of one that stands, facing it
-#: A pinned robot that cannot move sideways, turn or back off moves straight ahead or back, out of
-#: the disc it turns in, when at least this share of the way out lies along its axis (the first
-#: try, before backing off, asks for 0.5: an obstacle mostly abeam is not moved away from there).
-LAST_AXIAL = 0.1
 #: Turns in place (rad) a stuck robot considers for a detour, nearest first.
 ESCAPE_TURNS = tuple(math.radians(a) for a in (30.0, 55.0, 80.0))
 
@@ -309,8 +305,9 @@ def back_off(
     forward attempt faces the carrot better, where that curve is free (its front swings out: in a
     gap it would swing into the jamb) and else straighter. A car whose inflated rear is blocked
     judges the way behind on its physical footprint: it can only back out. A robot that turns in
-    place but could neither turn, nor clear its turning disc, nor back off, tries last to clear the
-    disc straight ahead or back with the intruder mostly abeam (``LAST_AXIAL``)."""
+    place but cannot move sideways, and could neither turn, nor clear its turning disc, nor back
+    off, tries last to clear the disc straight ahead or back with the intruder abeam
+    (:func:`clear_for_rotation`)."""
     spec = obs.spec
     own = obs.own
     if not (memory.backup_until > obs.t or (pinned and max(own.twist.vx, 0.0) <= 0.05)):
@@ -346,8 +343,10 @@ def back_off(
     # when the intruder is mostly abeam (hallway 5, trial 5: a Jackal facing away from the corridor
     # mouth, another one 0.68 m off its flank nose-on to it, 0.12 m free behind that one; neither
     # could turn, drive or back off, and they stood until the episode ended as a deadlock)
-    if spec.can_turn_in_place and abs(bearing) > 0.15 and max(own.twist.vx, 0.0) <= 0.05:
-        clear = clear_for_rotation(near.pts, spec, margin, LAST_AXIAL)
+    # (a holonomic robot's first try already moves out sideways)
+    turns = spec.can_turn_in_place and spec.limits.max_lateral_speed <= 0.0
+    if turns and abs(bearing) > 0.15 and max(own.twist.vx, 0.0) <= 0.05:
+        clear = clear_for_rotation(near.pts, spec, margin, either_way=True)
         if clear is not None:
             return (clear, replace(memory, status="clear-to-turn")), memory
     return None, memory
@@ -382,11 +381,15 @@ def rotation_free(pts: np.ndarray, spec: RobotSpec) -> bool:
     return bool(np.min(pts[:, 0] ** 2 + pts[:, 1] ** 2) > r * r)
 
 
-def clear_for_rotation(pts: np.ndarray, spec: RobotSpec, margin: float, axial: float = 0.5) -> Command | None:
+def clear_for_rotation(
+    pts: np.ndarray, spec: RobotSpec, margin: float, either_way: bool = False
+) -> Command | None:
     """A slow move straight away from the obstacles inside the disc the footprint sweeps turning in
     place, so that the robot can turn there: sideways and back for a holonomic robot, straight back
-    or ahead for one that cannot move sideways, if at least ``axial`` of the way out lies along
-    its axis. None when no such move is free (body frame)."""
+    or ahead for one that cannot move sideways, if the way out lies mostly along its axis. With
+    ``either_way`` (the last resort of a pinned robot) also when the intruders are abeam: along the
+    axis, the way out first, else the other way (an intruder abeam at depth d leaves the disc after
+    about √(2·r·d) of travel either way). None when no such move is free (body frame)."""
     if pts.size == 0:
         return None
     r = spec.footprint.radius + 0.02
@@ -408,20 +411,24 @@ def clear_for_rotation(pts: np.ndarray, spec: RobotSpec, margin: float, axial: f
         if abs(vy) > lim.max_lateral_speed:
             f = lim.max_lateral_speed / abs(vy)
             vx, vy = vx * f, vy * f
-    elif abs(ux) > axial:
-        vx, vy = math.copysign(speed, ux), 0.0
+        moves = [(vx, vy)]
+    elif abs(ux) > 0.5:
+        moves = [(math.copysign(speed, ux), 0.0)]
+    elif either_way:
+        moves = [(math.copysign(speed, ux), 0.0), (-math.copysign(speed, ux), 0.0)]
     else:
         return None
     # the move must keep the physical footprint (plus half the margin) off every point
     fp = spec.footprint
     h = 0.5 * margin
-    step = 0.1 / max(math.hypot(vx, vy), 1e-9)
-    qx = pts[:, 0] - vx * step
-    qy = pts[:, 1] - vy * step
-    hit = (qx > fp.rear - h) & (qx < fp.front + h) & (np.abs(qy) < fp.half_width + h)
-    if hit.any():
-        return None
-    return Command(vx, vy, 0.0)
+    for vx, vy in moves:
+        step = 0.1 / max(math.hypot(vx, vy), 1e-9)
+        qx = pts[:, 0] - vx * step
+        qy = pts[:, 1] - vy * step
+        hit = (qx > fp.rear - h) & (qx < fp.front + h) & (np.abs(qy) < fp.half_width + h)
+        if not hit.any():
+            return Command(vx, vy, 0.0)
+    return None
 
 
 def reverse_curvature(pts: np.ndarray, spec: RobotSpec, margin: float, wanted: float) -> float:

@@ -486,3 +486,66 @@ def test_a_car_backing_off_stops_for_a_robot_already_inside_its_margin_behind() 
     near = Near.of(to_body(now, pose.x, pose.y, pose.theta), to_body(ahead, pose.x, pose.y, pose.theta))
     step, _ = back_off(clear, Memory(backup_until=5.0), near, 0.5, pinned=True)
     assert step is not None and step[0].vx < 0.0
+
+
+def test_a_pinned_robot_that_turns_in_place_clears_its_turning_disc_along_its_axis() -> None:
+    # hallway 5, seed 1, trial 5 at 13.0 s (the poses moved into the 10 m × 4 m box): r2 faces away
+    # from the corridor mouth it must turn to, r0 stands nose-on 0.68 m off its flank (its corner
+    # 8 cm inside the margin band behind r2), r1 behind r0. r2 could not turn (r0 in its disc),
+    # drive (r0 inside its margin) or back off; the episode ended as a deadlock
+    from agentd.agent import Near, _obstacle_points
+    from agentd.core.geometry import to_body
+    from agentd.recovery import back_off, clear_for_rotation, rear_free, rotation_free
+
+    dx, dy = 12.0, 2.0
+    me = spec_of("snupi", "jackal", rid="r2")
+    pose = Pose(-5.83 + dx, -0.46 + dy, 2.05)
+    others = (
+        state(spec_of("snupi", "jackal", rid="r0"), Pose(-6.361 + dx, -0.875 + dy, 0.49)),
+        state(spec_of("snupi", "jackal", rid="r1"), Pose(-7.15 + dx, -1.07 + dy, 2.05)),
+    )
+    obs = observe(me, pose, (9.0, 2.0), others=others, t=13.0)
+    now, ahead = _obstacle_points(obs, 2.0)
+    near = Near.of(to_body(now, pose.x, pose.y, pose.theta), to_body(ahead, pose.x, pose.y, pose.theta))
+    margin = me.config.planner.obstacle_margin
+    assert not rotation_free(near.pts, me)
+    assert clear_for_rotation(near.pts, me, margin) is None  # the first try: the intruder is abeam
+    assert rear_free(near.both, me, margin) < 0.15  # too little room to back off
+    step, _ = back_off(obs, Memory(), near, -math.pi / 2, pinned=True)
+    assert step is not None
+    cmd, mem = step
+    assert mem.status == "clear-to-turn"
+    assert cmd.vx != 0.0 and cmd.vy == 0.0 and cmd.omega == 0.0  # along its axis, slowly
+    assert abs(cmd.vx) <= me.limits.max_speed
+    assert clear_for_rotation(near.pts, me, margin, either_way=True) == cmd
+    # the way out along its axis is backwards here; blocked there, it goes ahead; blocked both ways,
+    # it stays put
+    u = np.array([math.cos(pose.theta), math.sin(pose.theta)])
+    n = np.array([-u[1], u[0]])
+    c = np.array([pose.x, pose.y])
+
+    def wall_at(along: float) -> np.ndarray:  # a 0.3 m wall across the axis, ``along`` m from c
+        a, b = c + along * u - 0.15 * n, c + along * u + 0.15 * n
+        return np.array([[a[0], a[1], b[0], b[1]]])
+
+    fp = me.footprint
+    behind, ahead_ = wall_at(fp.rear - 0.08), wall_at(fp.front + 0.08)
+    moves = {}
+    for name, extra in (("behind", behind), ("both", np.vstack((behind, ahead_)))):
+        o = observe(me, pose, (9.0, 2.0), world(np.vstack((BOX, extra))), others=others, t=13.0)
+        now, ahead = _obstacle_points(o, 2.0)
+        nb = Near.of(to_body(now, pose.x, pose.y, pose.theta), to_body(ahead, pose.x, pose.y, pose.theta))
+        moves[name], _ = back_off(o, Memory(), nb, -math.pi / 2, pinned=True)
+    assert cmd.vx < 0.0
+    assert moves["behind"] is not None and moves["behind"][0].vx > 0.0
+    assert moves["both"] is None
+
+
+@pytest.mark.parametrize(("robots", "trial"), [(5, 5), (3, 4)])
+def test_hallway_trials_that_ended_in_a_deadlock_succeed(robots: int, trial: int) -> None:
+    # seed 1 at 06db64d: hallway 5 trial 5 (two Jackals pinned against each other, above) and
+    # hallway 3 trial 4 ended as deadlocks (SocialGym's rule)
+    from agentd.sim.runner import RunSpec, run_trial
+
+    m, _ = run_trial(RunSpec("hallway", robots, trials=25, seed=1), trial)
+    assert m["success"] == 1.0 and m["collisions"] == 0 and m["deadlock"] == 0
