@@ -160,6 +160,8 @@ class Memory:
     backup_until: float = -math.inf  # s, the end of a back-off manoeuvre
     detour_until: float = -math.inf  # s, the end of a detour around an obstacle on the plan
     detour_heading: float | None = None  # rad (map frame), turn in place to this to start the detour
+    pinned_since: float = math.inf  # s, since when it has stood pinned with no recovery (recovery.back_off)
+    pinned_seen: float = -math.inf  # s, the last cycle it did so
     priority: Any = None  # owned by the planner's priority policy
     last_curvature: float = 0.0
     car: CarPathState = field(default_factory=CarPathState)  # a car's manoeuvre (agentd.manoeuvre)

@@ -46,6 +46,7 @@ REVERSE_CHECK = 0.3  # m of a car's curved back-off that must be free
 MAKE_WAY_DIST = 2.5  # m: a waiting robot this far ahead of an oncoming robot with the right of way backs off
 MAKE_WAY_SPEED = 0.3  # m/s: ... if that robot moves at least this fast
 MAKE_WAY_NEAR = 1.5  # m: ... or this far ahead of one that stands, facing it
+PIN_WAIT_S = 1.0  # s a robot stands pinned with no recovery before its last resort (see back_off)
 #: Turns in place (rad) a stuck robot considers for a detour, nearest first.
 ESCAPE_TURNS = tuple(math.radians(a) for a in (30.0, 55.0, 80.0))
 
@@ -310,8 +311,10 @@ def back_off(
     (:func:`clear_for_rotation`)."""
     spec = obs.spec
     own = obs.own
-    if not (memory.backup_until > obs.t or (pinned and max(own.twist.vx, 0.0) <= 0.05)):
-        return None, memory
+    unpinning = memory.status == "unpinning"  # the last resort below, under way
+    standing = max(own.twist.vx, 0.0) <= 0.05
+    if not (memory.backup_until > obs.t or (pinned and (standing or unpinning))):
+        return None, replace(memory, pinned_since=math.inf) if memory.pinned_since < math.inf else memory
     margin = spec.config.planner.obstacle_margin
     if memory.backup_until <= obs.t and spec.can_turn_in_place and abs(bearing) > 0.15:
         if memory.detour_until <= obs.t and rotation_free(near.pts, spec):
@@ -343,12 +346,19 @@ def back_off(
     # when the intruder is mostly abeam (hallway 5, trial 5: a Jackal facing away from the corridor
     # mouth, another one 0.68 m off its flank nose-on to it, 0.12 m free behind that one; neither
     # could turn, drive or back off, and they stood until the episode ended as a deadlock)
-    # (a holonomic robot's first try already moves out sideways)
+    # (a holonomic robot's first try already moves out sideways); only once it has stood so for
+    # PIN_WAIT_S: at once, it also fired amid ordinary turns and crept a Jackal into the wall beside
+    # the hallway's mouth (hallway 8)
     turns = spec.can_turn_in_place and spec.limits.max_lateral_speed <= 0.0
-    if turns and abs(bearing) > 0.15 and max(own.twist.vx, 0.0) <= 0.05:
-        clear = clear_for_rotation(near.pts, spec, margin, either_way=True)
-        if clear is not None:
-            return (clear, replace(memory, status="clear-to-turn")), memory
+    if turns and abs(bearing) > 0.15 and pinned and (standing or unpinning):
+        if memory.pinned_since == math.inf or obs.t - memory.pinned_seen > 2.5 * obs.dt:
+            memory = replace(memory, pinned_since=obs.t)  # a new pin
+        memory = replace(memory, pinned_seen=obs.t)
+        if unpinning or obs.t - memory.pinned_since >= PIN_WAIT_S:
+            keep = own.twist.vx if unpinning else 0.0
+            clear = clear_for_rotation(near.pts, spec, margin, either_way=True, keep=keep)
+            if clear is not None:
+                return (clear, replace(memory, status="unpinning")), memory
     return None, memory
 
 
@@ -382,14 +392,16 @@ def rotation_free(pts: np.ndarray, spec: RobotSpec) -> bool:
 
 
 def clear_for_rotation(
-    pts: np.ndarray, spec: RobotSpec, margin: float, either_way: bool = False
+    pts: np.ndarray, spec: RobotSpec, margin: float, either_way: bool = False, keep: float = 0.0
 ) -> Command | None:
     """A slow move straight away from the obstacles inside the disc the footprint sweeps turning in
     place, so that the robot can turn there: sideways and back for a holonomic robot, straight back
     or ahead for one that cannot move sideways, if the way out lies mostly along its axis. With
     ``either_way`` (the last resort of a pinned robot) also when the intruders are abeam: along the
     axis, the way out first, else the other way (an intruder abeam at depth d leaves the disc after
-    about √(2·r·d) of travel either way). None when no such move is free (body frame)."""
+    about √(2·r·d) of travel either way); ``keep`` (m/s, body x) is the move under way, which goes
+    on while free (the way out of an intruder abeam flips with every centimetre). None when no
+    such move is free (body frame)."""
     if pts.size == 0:
         return None
     r = spec.footprint.radius + 0.02
@@ -415,7 +427,8 @@ def clear_for_rotation(
     elif abs(ux) > 0.5:
         moves = [(math.copysign(speed, ux), 0.0)]
     elif either_way:
-        moves = [(math.copysign(speed, ux), 0.0), (-math.copysign(speed, ux), 0.0)]
+        first = math.copysign(speed, keep if keep != 0.0 else ux)
+        moves = [(first, 0.0), (-first, 0.0)]
     else:
         return None
     # the move must keep the physical footprint (plus half the margin) off every point

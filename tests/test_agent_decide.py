@@ -495,7 +495,7 @@ def test_a_pinned_robot_that_turns_in_place_clears_its_turning_disc_along_its_ax
     # drive (r0 inside its margin) or back off; the episode ended as a deadlock
     from agentd.agent import Near, _obstacle_points
     from agentd.core.geometry import to_body
-    from agentd.recovery import back_off, clear_for_rotation, rear_free, rotation_free
+    from agentd.recovery import PIN_WAIT_S, back_off, clear_for_rotation, rear_free, rotation_free
 
     dx, dy = 12.0, 2.0
     me = spec_of("snupi", "jackal", rid="r2")
@@ -511,13 +511,32 @@ def test_a_pinned_robot_that_turns_in_place_clears_its_turning_disc_along_its_ax
     assert not rotation_free(near.pts, me)
     assert clear_for_rotation(near.pts, me, margin) is None  # the first try: the intruder is abeam
     assert rear_free(near.both, me, margin) < 0.15  # too little room to back off
-    step, _ = back_off(obs, Memory(), near, -math.pi / 2, pinned=True)
+    # the last resort waits until it has stood pinned for PIN_WAIT_S (at once, it fired amid
+    # ordinary turns too), then moves along its axis, and goes on the way it goes while it is free
+    step, mem = back_off(obs, Memory(), near, -math.pi / 2, pinned=True)
+    assert step is None and mem.pinned_since == 13.0
+    later = dataclasses.replace(obs, t=13.0 + PIN_WAIT_S - DT)
+    mem = dataclasses.replace(mem, pinned_seen=later.t - DT)
+    step, mem = back_off(later, mem, near, -math.pi / 2, pinned=True)
+    assert step is None and mem.pinned_since == 13.0  # not yet
+    late = dataclasses.replace(obs, t=13.0 + PIN_WAIT_S)
+    up = -math.pi / 2  # the bearing of its carrot (body frame)
+    step, _ = back_off(late, dataclasses.replace(mem, pinned_seen=late.t - DT), near, up, pinned=True)
     assert step is not None
     cmd, mem = step
-    assert mem.status == "clear-to-turn"
+    assert mem.status == "unpinning"
     assert cmd.vx != 0.0 and cmd.vy == 0.0 and cmd.omega == 0.0  # along its axis, slowly
     assert abs(cmd.vx) <= me.limits.max_speed
     assert clear_for_rotation(near.pts, me, margin, either_way=True) == cmd
+    # under way it keeps its direction (the way out of an intruder abeam flips from cycle to cycle)
+    for v in (0.2, -0.2):
+        moving = observe(me, pose, (9.0, 2.0), twist=Twist(v, 0.0, 0.0), others=others, t=13.5)
+        step, _ = back_off(moving, dataclasses.replace(mem, pinned_seen=13.475), near, up, pinned=True)
+        assert step is not None and math.copysign(1.0, step[0].vx) == math.copysign(1.0, v)
+    # a gap in the pin starts the wait again
+    gap = dataclasses.replace(obs, t=20.0)
+    step, m2 = back_off(gap, dataclasses.replace(mem, status="goto", pinned_seen=19.0), near, up, pinned=True)
+    assert step is None and m2.pinned_since == 20.0
     # the way out along its axis is backwards here; blocked there, it goes ahead; blocked both ways,
     # it stays put
     u = np.array([math.cos(pose.theta), math.sin(pose.theta)])
@@ -535,16 +554,18 @@ def test_a_pinned_robot_that_turns_in_place_clears_its_turning_disc_along_its_ax
         o = observe(me, pose, (9.0, 2.0), world(np.vstack((BOX, extra))), others=others, t=13.0)
         now, ahead = _obstacle_points(o, 2.0)
         nb = Near.of(to_body(now, pose.x, pose.y, pose.theta), to_body(ahead, pose.x, pose.y, pose.theta))
-        moves[name], _ = back_off(o, Memory(), nb, -math.pi / 2, pinned=True)
+        pin = Memory(pinned_since=13.0 - PIN_WAIT_S, pinned_seen=13.0 - DT)
+        moves[name], _ = back_off(o, pin, nb, -math.pi / 2, pinned=True)
     assert cmd.vx < 0.0
     assert moves["behind"] is not None and moves["behind"][0].vx > 0.0
     assert moves["both"] is None
 
 
-@pytest.mark.parametrize(("robots", "trial"), [(5, 5), (3, 4)])
-def test_hallway_trials_that_ended_in_a_deadlock_succeed(robots: int, trial: int) -> None:
+@pytest.mark.parametrize(("robots", "trial"), [(5, 5), (3, 4), (8, 0)])
+def test_hallway_trials_with_pinned_robots_succeed(robots: int, trial: int) -> None:
     # seed 1 at 06db64d: hallway 5 trial 5 (two Jackals pinned against each other, above) and
-    # hallway 3 trial 4 ended as deadlocks (SocialGym's rule)
+    # hallway 3 trial 4 ended as deadlocks (SocialGym's rule); hallway 8 (every trial the same
+    # episode: 8 robots fill the rooms) did so with the last resort taken at once (342c070)
     from agentd.sim.runner import RunSpec, run_trial
 
     m, _ = run_trial(RunSpec("hallway", robots, trials=25, seed=1), trial)
