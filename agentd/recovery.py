@@ -342,13 +342,13 @@ def back_off(
         ), memory
     if memory.backup_until > obs.t:
         memory = replace(memory, backup_until=-math.inf)
-    # the last resort of a robot that turns in place: out of the turning disc along its axis even
-    # when the intruder is mostly abeam (hallway 5, trial 5: a Jackal facing away from the corridor
-    # mouth, another one 0.68 m off its flank nose-on to it, 0.12 m free behind that one; neither
-    # could turn, drive or back off, and they stood until the episode ended as a deadlock)
-    # (a holonomic robot's first try already moves out sideways); only once it has stood so for
-    # PIN_WAIT_S: at once, it also fired amid ordinary turns and crept a Jackal into the wall beside
-    # the hallway's mouth (hallway 8)
+    # the last resort of a robot that turns in place but cannot strafe (a holonomic one's first try
+    # already moves out sideways): out of the turning disc along its axis, even with the intruder
+    # abeam. Hallway 5, trial 5: a Jackal facing away from the corridor mouth, another 0.68 m off
+    # its flank nose-on to it, 0.12 m free behind that one; neither could turn, drive or back off,
+    # and they stood until the episode ended as a deadlock. Only after PIN_WAIT_S standing so:
+    # taken at once, it also fired amid ordinary turns and crept a Jackal into the wall beside the
+    # hallway's mouth (hallway 8, 342c070)
     turns = spec.can_turn_in_place and spec.limits.max_lateral_speed <= 0.0
     if turns and abs(bearing) > 0.15 and pinned and (standing or unpinning):
         if memory.pinned_since == math.inf or obs.t - memory.pinned_seen > 2.5 * obs.dt:
