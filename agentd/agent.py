@@ -10,14 +10,15 @@ One cycle:
 
 1. global plan: A* on the navigation graph (replanned only when the goal changes or the robot
    strays more than ``max_plan_deviation`` from the plan);
-2. pure-pursuit carrot on the plan (a car near a tight gap: the carrot of the path it searched,
+2. pure-pursuit carrot on the plan (a car, or a robot set to line up, ``planner.line_up_slack``,
+   near a tight gap: the carrot of the path it searched,
    :mod:`agentd.manoeuvre`);
 3. top level: the priority policy of the named planner gives a speed cap (``only-local``: none);
 4. bottom level: constant-curvature arc rollouts against walls and other robots, scored by the
    named critics, the best within the dynamic window; the 1-D time-optimal speed controller under
    the (σ-constrained) speed limit; halt when no arc is free. The exceptions (make way, turn in
-   place, detour, back off) are the recovery manoeuvres of :mod:`agentd.recovery`; a car with a
-   searched path drives that path (:func:`agentd.manoeuvre.follow`); a robot the
+   place, detour, back off) are the recovery manoeuvres of :mod:`agentd.recovery`; a robot with
+   a searched path drives that path (:func:`agentd.manoeuvre.follow`); a robot the
    top level tells to stand aside (:mod:`agentd.priority.aside`) drives to its holding spot
    instead of the carrot and waits there facing the lane (:attr:`Hold.lane`).
 """
@@ -276,6 +277,11 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
 
     # 1. global plan
     plan, progress = memory.plan, memory.progress
+    # the slack (m) within which a plan segment's walls make it tight: the robot lines up with it
+    # and searches its way through (a car always; a long robot that turns in place, Spot, if set)
+    line_up = pcfg.line_up_slack
+    if line_up is None and not spec.can_turn_in_place:
+        line_up = LINEUP_SLACK
     if plan is not None:
         progress, _, deviation = closest_segment(plan, pos, min(progress, max(len(plan) - 2, 0)))
         if deviation > pcfg.max_plan_deviation:
@@ -286,8 +292,8 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         except ValueError:  # NoPathError is a MapError is a ValueError
             return _stop_command(obs), replace(memory, plan=None, plan_goal=goal, status="no-path")
         hw = spec.footprint.half_width + pcfg.obstacle_margin
-        if not spec.can_turn_in_place:  # a car keeps the vertex that lines it up with a tight gap
-            hw += LINEUP_SLACK
+        if line_up is not None:  # it keeps the vertex that lines it up with a tight gap
+            hw += line_up
         plan = shortcut_start(plan, obs.world.walls_near, hw, SHORTCUT_LEN)
         plan.setflags(write=False)
         progress = 0
@@ -300,8 +306,8 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         target_map = visible_carrot(plan, pos, target_map, progress, walls_near, hw)
     lineup_cap = math.inf
     path_heading: float | None = None
-    if not spec.can_turn_in_place:
-        hw = spec.footprint.half_width + pcfg.obstacle_margin + LINEUP_SLACK
+    if line_up is not None:
+        hw = spec.footprint.half_width + pcfg.obstacle_margin + line_up
         lined = lineup_carrot(plan, pos, progress, obs.world.walls_near, hw, LINEUP_AHEAD, LINEUP_HORIZON)
         if lined is not None:
             target_map = lined
@@ -437,10 +443,12 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
 SHORTCUT_LEN = 3.0  # m: a new plan's vertices this close to its start (along it, or straight) may be skipped
 HOLD_FACE_TOL = math.radians(15.0)  # rad: standing aside, a robot turns to face the lane to this
 HOLD_FOV_DEG = 20.0  # deg: going to a holding spot or the lane point, it turns in place beyond this
-LINEUP_SLACK = 0.15  # m: a car lines up with a plan segment whose walls come this close beyond its margin
+# m: by default (planner.line_up_slack unset), a car lines up with a plan segment whose walls come
+# this close beyond its margin
+LINEUP_SLACK = 0.15
 LINEUP_AHEAD = 1.0  # m: the look-ahead along that segment's axis while lining up
-LINEUP_SPEED = 1.0  # m/s: how fast a car may go while lining up
-LINEUP_HORIZON = 2.5  # m of plan: how far ahead a car looks for a segment to line up with
+LINEUP_SPEED = 1.0  # m/s: how fast a robot may go while lining up on arcs
+LINEUP_HORIZON = 2.5  # m of plan: how far ahead a robot looks for a segment to line up with
 TURN_CREEP = 0.3  # m/s: a robot may always go this fast while its yaw rate catches up with an arc
 
 

@@ -1,8 +1,10 @@
-"""A car's manoeuvre through a tight gap: when to search a path, and how to drive it.
+"""A car's (or Spot's) manoeuvre through a tight gap: when to search a path, and how to drive it.
 
 A robot that cannot turn in place (:attr:`agentd.agent.RobotSpec.can_turn_in_place` false: the
-F1/10) steers by the local planner's arcs everywhere except near a gap it passes with little room
-to spare (a *tight* plan segment, :func:`agentd.planner.carrot.lineup_carrot`). There a single arc
+F1/10), and a long one that can but is set to line up (``planner.line_up_slack``: Spot, 1.1 m in a
+1 m door, which turns in place only where its 0.6 m turning disc is clear of the jambs), steer by
+the local planner's arcs everywhere except near a gap it passes with little room to spare (a
+*tight* plan segment, :func:`agentd.planner.carrot.lineup_carrot`). There a single arc
 ahead does not show the way in: the car must swing wide to enter lined up, back up where it came
 too close, and start its turn the moment its body is through, beside the cars already parked
 behind the gap. So it searches a curvature-bounded path, forward and backing

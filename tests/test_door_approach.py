@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from agentd.agent import Memory, Observation, RobotSpec, decide
 from agentd.core.config import load_robot_config
@@ -77,3 +78,43 @@ def test_car_backs_off_straight_where_a_curve_would_swing_into_the_jamb() -> Non
     gap = np.concatenate([np.column_stack((xs, np.full_like(xs, s * 0.25))) for s in (-1.0, 1.0)])
     assert reverse_curvature(gap, spec, 0.08, c_max) == 0.0
     assert math.isfinite(reverse_curvature(gap, spec, 0.08, -c_max))
+
+
+def _spot(line_up: bool) -> RobotSpec:
+    cfg = load_robot_config("spot")
+    if not line_up:
+        cfg = cfg.model_copy(update={"planner": cfg.planner.model_copy(update={"line_up_slack": None})})
+    return RobotSpec("r0", cfg)
+
+
+def test_a_spot_set_to_line_up_searches_its_way_through_the_door() -> None:
+    # off the door's axis and heading across it (mixed doorway 3 trial 21: pushed there by the car
+    # ahead): with planner.line_up_slack set it searches a path through the gap, as the car does;
+    # unset, it has none and steers by the arcs alone
+    w = _world("doorway")
+    goal = (3.0, 0.0)
+    pose = Pose(-1.31, -0.54, 0.38)
+    paths = {}
+    for line_up in (True, False):
+        spec = _spot(line_up)
+        own = RobotState("r0", pose, Twist(), spec.footprint, spec.limits.max_speed, stamp=0.0)
+        _, mem = decide(Observation(0.0, own, (), goal, spec, w, DT), Memory())
+        paths[line_up] = mem.car.path
+    assert paths[False] is None
+    searched = paths[True]
+    assert searched is not None
+    # it runs through the opening lined up with it: inside the doorway (|x| < 0.5) its heading is
+    # within 0.2 rad of the axis and its base link within 0.1 m of the centre line
+    xy, th = searched.poses[:, :2], searched.poses[:, 2]
+    inside = np.abs(xy[:, 0]) < 0.5
+    assert inside.any()
+    assert np.all(np.abs(np.angle(np.exp(1j * th[inside]))) < 0.2)
+    assert np.all(np.abs(xy[inside, 1]) < 0.1)
+
+
+@pytest.mark.parametrize(("robots", "trial"), [(3, 10), (3, 17), (3, 24), (6, 8)])
+def test_mixed_fleet_doorway_trials_that_failed_on_arcs_succeed(robots: int, trial: int) -> None:
+    # seed 1 at f928aec, F1/10, Jackal and Spot round-robin: the Spot touched the jamb (3: 10; 6: 8)
+    # or stood turning at the door mouth until the deadlock rule fired (3: 17, 24)
+    m, _ = run_trial(RunSpec("doorway", robots, trials=25, seed=1, kinds=("f110", "jackal", "spot")), trial)
+    assert m["success"] == 1.0 and m["collisions"] == 0 and m["deadlock"] == 0

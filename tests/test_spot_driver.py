@@ -790,3 +790,13 @@ def test_missing_sdk_is_a_clear_install_hint() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert "pip install 'agentd[spot]'" in out.stdout, out.stdout + out.stderr
+
+
+def test_the_real_spot_plans_as_the_simulated_one() -> None:
+    # spot-robot.yaml (the bosdyn driver) once kept only the margin of spot.yaml's planner, so the
+    # real robot would have missed the settings measured in simulation (line-up, turn lag, ...)
+    real = load_robot_config(ROOT / "configs" / "robots" / "spot-robot.yaml")
+    sim = load_robot_config(ROOT / "configs" / "robots" / "spot.yaml")
+    assert real.planner == sim.planner
+    assert real.footprint == sim.footprint and real.limits == sim.limits and real.kinematics == sim.kinematics
+    assert sim.planner.line_up_slack is not None

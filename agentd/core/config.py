@@ -167,6 +167,15 @@ class PlannerConfig(_Strict):
         description="dynamic window: sample only arcs whose yaw rate the robot reaches with at most "
         "this heading lag (rad); unset: every arc, as if the yaw rate could jump",
     )
+    line_up_slack: float | None = Field(
+        None,
+        ge=0,
+        le=1,
+        description="a plan segment whose walls come within this distance (m) beyond the footprint's "
+        "half-width plus obstacle_margin is tight: the robot lines up with it and searches a "
+        "curvature-bounded path, forward and backing, through it (agentd.manoeuvre); unset: 0.15 "
+        "for a car, never for a robot that turns in place (set it for long ones such as Spot)",
+    )
     point_spacing: float = Field(0.1, gt=0.005, le=0.5, description="wall/robot sampling spacing (m)")
     weights: CriticWeights = CriticWeights()
 

@@ -15,8 +15,13 @@ limits:
   max_omega: 1.0            # rad/s
   max_alpha: 2.0            # rad/s²
   max_lateral_speed: 0.5    # m/s
+# The planner as in spot.yaml (the settings measured in simulation; see the comments there).
 planner:
   obstacle_margin: 0.1
+  weights: {path_align: 0.3}
+  line_up_slack: 0.25
+  turn_lag: 0.3
+  yaw_slip: null
 # Spot's odometry (odom frame), relative to the body pose at open: the daemon composes it with the
 # robot's start pose in the map.
 localization: {source: odometry}
