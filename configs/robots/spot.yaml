@@ -19,8 +19,9 @@ planner:
   weights: {path_align: 0.3}
   # and near a gap with walls within 0.25 m beyond its half-width plus margin (a 1 m door leaves
   # it 0.15 m) it lines up and searches a path through, forward and backing, as the car does
-  # (agentd.manoeuvre): on arcs alone it came to the door mouth at an angle, where it cannot turn
-  # (mixed doorway 3 trials 10, 17, 24, 6 trials 6, 8, 23: jamb contacts and deadlocks)
+  # (agentd.manoeuvre): on arcs alone it came to the door at an angle, at the mouth or pressed to
+  # the wall beside it, and could not turn in time (mixed doorway 3 and 6 at f928aec: jamb contacts
+  # and deadlocks)
   line_up_slack: 0.25
   # its yaw rate follows an arc only at max_alpha: drive slowly enough that it does so within 0.3 m
   turn_lag: 0.3
