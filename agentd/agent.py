@@ -105,6 +105,10 @@ class RobotSpec:
     curvatures: np.ndarray = field(init=False, repr=False)
     #: the critics' (name, weight) pairs of ``config.planner.weights``, in config order
     weights: tuple[tuple[str, float], ...] = field(init=False, repr=False)
+    #: the slack (m) within which a plan segment's walls make it tight, so that the robot lines up
+    #: with it and searches its way through (``planner.line_up_slack``; unset: ``LINEUP_SLACK`` for
+    #: a car, None, never, for a robot that turns in place)
+    line_up: float | None = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         fp = self.config.footprint_obj()
@@ -116,6 +120,10 @@ class RobotSpec:
         curv.setflags(write=False)
         object.__setattr__(self, "curvatures", curv)
         object.__setattr__(self, "weights", tuple(self.config.planner.weights.model_dump().items()))
+        slack = self.config.planner.line_up_slack
+        if slack is None and not self.can_turn_in_place:
+            slack = LINEUP_SLACK
+        object.__setattr__(self, "line_up", slack)
 
     @property
     def model(self) -> KinematicModel:
@@ -277,11 +285,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
 
     # 1. global plan
     plan, progress = memory.plan, memory.progress
-    # the slack (m) within which a plan segment's walls make it tight: the robot lines up with it
-    # and searches its way through (a car always; a long robot that turns in place, Spot, if set)
-    line_up = pcfg.line_up_slack
-    if line_up is None and not spec.can_turn_in_place:
-        line_up = LINEUP_SLACK
+    line_up = spec.line_up  # a car always; a long robot that turns in place (Spot) if set
     if plan is not None:
         progress, _, deviation = closest_segment(plan, pos, min(progress, max(len(plan) - 2, 0)))
         if deviation > pcfg.max_plan_deviation:

@@ -115,6 +115,7 @@ def test_a_spot_set_to_line_up_searches_its_way_through_the_door() -> None:
 @pytest.mark.parametrize(("robots", "trial"), [(3, 10), (3, 17), (3, 24), (6, 8)])
 def test_mixed_fleet_doorway_trials_that_failed_on_arcs_succeed(robots: int, trial: int) -> None:
     # seed 1 at f928aec, F1/10, Jackal and Spot round-robin: the Spot touched the jamb (3: 10; 6: 8)
-    # or stood turning at the door mouth until the deadlock rule fired (3: 17, 24)
+    # or, pressed against the wall beside the door, stood turning until the deadlock rule fired
+    # (3: 17, 24)
     m, _ = run_trial(RunSpec("doorway", robots, trials=25, seed=1, kinds=("f110", "jackal", "spot")), trial)
     assert m["success"] == 1.0 and m["collisions"] == 0 and m["deadlock"] == 0
