@@ -19,6 +19,7 @@ from agentd.sim.metrics import (
     gap_crossing_times,
     public_metrics,
     sigma_agreement,
+    sigma_disagreements,
 )
 from agentd.sim.record import EpisodeRecord
 
@@ -227,6 +228,24 @@ def test_sigma_agreement_two_of_three() -> None:
     assert sigma_agreement(views3, ids) == 1.0
     assert sigma_agreement([], ids) is None
     assert sigma_agreement([[{}, {}, {}]], ids) is None
+
+
+def test_sigma_disagreements_say_where_and_what_kind() -> None:
+    ids = ["a", "b", "c"]
+    views = [
+        [{"z": ("a", "b")}, {"z": ("a", "b")}, {}],  # agree
+        [{"z": ("a", "b")}, {"z": ("b", "a")}, {}],  # order: the same robots, another order
+        [{"z": ("a", "b", "c")}, {"z": ("a", "b", "c")}, {}],  # membership: c holds no view
+        [{"z": ("a", "b")}, {"z": ("a", "b", "c")}, {"z": ("a", "b", "c")}],  # membership: a leaves c out
+        [{"z": ("a",)}, {}, {}],  # not counted
+    ]
+    counted, bad = sigma_disagreements(views, ids)
+    assert counted == 4
+    kinds = [(d.step, d.zone, d.kind) for d in bad]
+    assert kinds == [(1, "z", "order"), (2, "z", "membership"), (3, "z", "membership")]
+    assert bad[0].orders == {"a": ("a", "b"), "b": ("b", "a")}
+    assert sigma_agreement(views, ids) == pytest.approx(1 - len(bad) / counted)
+    assert sigma_disagreements([], ids) == (0, [])
 
 
 def test_sigma_agreement_in_episode_metrics() -> None:

@@ -202,31 +202,59 @@ def flow_rate(crossing_times: np.ndarray, gap_width: float | None) -> float | No
     return (len(times) - 1) / (gap_width * span)
 
 
-def sigma_agreement(
+@dataclass(frozen=True)
+class SigmaDisagreement:
+    """One (step, zone) pair at which the members of a conflict set do not hold the same σ.
+
+    ``kind``: ``"membership"`` when the holders' σ cover different robots, or a member holds no σ
+    for the zone; ``"order"`` when every member holds a σ over the same robots, in different orders.
+    ``orders``: each holder's σ (robot id → tuple of robot ids)."""
+
+    step: int
+    zone: str
+    kind: str
+    orders: Mapping[str, tuple[str, ...]]
+
+
+def sigma_disagreements(
     sigma_views: Sequence[Sequence[Mapping[str, SigmaView]]], robot_ids: Sequence[str]
-) -> float | None:
-    """Fraction of (step, zone) pairs at which every member of the conflict set holds the same σ.
+) -> tuple[int, list[SigmaDisagreement]]:
+    """The (step, zone) pairs counted by :func:`sigma_agreement`, and those that disagree.
 
     At step t, for zone z, the *holders* are the robots whose view dict has z, and the *members*
     are all robot ids that appear in any holder's σ for z. The pair is counted when at least two
     members are holders; it agrees when every member is a holder and all holders' tuples for z are
     identical (a member without a view, e.g. one that does not see the conflict, is a disagreement).
-    None when ``sigma_views`` is empty or nothing was counted.
+    Returns (number counted, the disagreements in step order).
     """
-    counted = agreed = 0
-    for views in sigma_views:
+    counted = 0
+    out: list[SigmaDisagreement] = []
+    for step, views in enumerate(sigma_views):
         zones: set[str] = set()
         for v in views:
             zones.update(v)
-        for z in zones:
+        for z in sorted(zones):
             held = {robot_ids[i]: tuple(v[z]) for i, v in enumerate(views) if z in v and i < len(robot_ids)}
             members = {rid for sigma in held.values() for rid in sigma}
             if sum(1 for rid in members if rid in held) < 2:
                 continue
             counted += 1
             if members.issubset(held) and len(set(held.values())) == 1:
-                agreed += 1
-    return agreed / counted if counted else None
+                continue
+            same_robots = members.issubset(held) and len({frozenset(o) for o in held.values()}) == 1
+            out.append(SigmaDisagreement(step, z, "order" if same_robots else "membership", held))
+    return counted, out
+
+
+def sigma_agreement(
+    sigma_views: Sequence[Sequence[Mapping[str, SigmaView]]], robot_ids: Sequence[str]
+) -> float | None:
+    """Fraction of (step, zone) pairs at which every member of the conflict set holds the same σ
+    (the pairs and the rule: :func:`sigma_disagreements`). None when ``sigma_views`` is empty or
+    nothing was counted.
+    """
+    counted, bad = sigma_disagreements(sigma_views, robot_ids)
+    return (counted - len(bad)) / counted if counted else None
 
 
 def deadlocked(recent_positions: np.ndarray, active: np.ndarray, min_motion: float = DEADLOCK_MOTION) -> bool:
