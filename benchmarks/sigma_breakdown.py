@@ -1,0 +1,115 @@
+"""Where σ agreement is lost: every disagreeing (step, zone) pair of a run, by kind, time and run.
+
+Usage:
+    python benchmarks/sigma_breakdown.py doorway --robots 10 --sensing noisy --trials 0-9 [--jobs 2]
+
+For each trial: the pairs counted by ``sigma_agreement`` and those that disagree, split into
+*membership* (the robots hold σ over different robots, or a member holds none) and *order* (the
+same robots in different orders); how many fall in the first ``--early`` seconds (the filters are
+still converging); and how they bunch into *runs* (consecutive steps, one zone): a run of one or two
+steps is a flip at a decision boundary that a robot crossed, a long run is a split that lasted, e.g.
+two still robots whose times to the zone differ by about the tie threshold. The totals line pools
+the trials. Every figure comes from the simulator's own record (``EpisodeRecord.sigma_views``), the
+same data ``sigma_agreement`` is computed from, and is checked against it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+
+from agentd.sim.metrics import sigma_disagreements
+from agentd.sim.runner import RunSpec, run_trial
+from agentd.sim.simulator import SENSING_NAMES
+
+LONG_RUN = 5  # steps: a run this long or longer is "long"
+
+
+def _trials(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        a, _, b = part.partition("-")
+        out += list(range(int(a), int(b) + 1)) if b else [int(a)]
+    return out
+
+
+def runs(steps_by_zone: dict[str, list[int]]) -> list[list[int]]:
+    """The runs of consecutive steps (each a list of steps), zone by zone."""
+    out: list[list[int]] = []
+    for steps in steps_by_zone.values():
+        ordered = sorted(steps)
+        for prev, s in itertools.pairwise([None, *ordered]):
+            if prev is None or s != prev + 1:
+                out.append([])
+            out[-1].append(s)
+    return out
+
+
+def _one(args: tuple[RunSpec, int]):
+    return run_trial(args[0], args[1], keep_record=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scenario")
+    ap.add_argument("--robots", type=int, required=True)
+    ap.add_argument("--sensing", default="noisy", choices=SENSING_NAMES)
+    ap.add_argument("--trials", default="0-9", help="trial numbers: 0-9 or 1,4,7 (of seed --seed)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--kind", default="", help="robot kinds, comma-separated, round-robin (default: Jackal)")
+    ap.add_argument("--early", type=float, default=0.5, help="s: the start-up window reported apart")
+    ap.add_argument("--jobs", type=int, default=1)
+    a = ap.parse_args()
+    trials = _trials(a.trials)
+    kinds = tuple(k for k in a.kind.split(",") if k)
+    spec = RunSpec(a.scenario, a.robots, trials=max(trials) + 1, seed=a.seed, sensing=a.sensing, kinds=kinds)
+    print(f"{a.scenario} {a.robots} robots, --sensing {a.sensing}, seed {a.seed}, trials {a.trials}")
+    print("| trial | σ agreement | counted | disagreeing | membership | order | first "
+          f"{a.early:g} s | runs | long runs (≥ {LONG_RUN}) | steps in long runs | longest |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    tot: Counter[str] = Counter()
+    with ProcessPoolExecutor(max_workers=max(1, a.jobs)) as pool:
+        results = list(pool.map(_one, [(spec, t) for t in trials]))
+    for m, rec in results:
+        counted, bad = sigma_disagreements(rec.sigma_views, rec.robot_ids)
+        agree = m["sigma_agreement"]
+        if counted:
+            assert abs((counted - len(bad)) / counted - agree) < 1e-12, "disagrees with sigma_agreement"
+        by_zone: dict[str, list[int]] = {}
+        for d in bad:
+            by_zone.setdefault(d.zone, []).append(d.step)
+        found = runs(by_zone)
+        lens = [len(r) for r in found]
+        long = [n for n in lens if n >= LONG_RUN]
+        early_step = a.early / rec.dt
+        row = Counter(
+            counted=counted,
+            bad=len(bad),
+            membership=sum(d.kind == "membership" for d in bad),
+            order=sum(d.kind == "order" for d in bad),
+            early=sum(d.step * rec.dt < a.early for d in bad),
+            runs=len(lens),
+            long=len(long),
+            in_long=sum(long),
+            short_late=sum(1 for r in found if len(r) < LONG_RUN for st in r if st >= early_step),
+        )
+        tot.update(row)
+        tot["longest"] = max(tot["longest"], max(lens, default=0))
+        ag = "–" if agree is None else f"{agree:.4f}"
+        print(f"| {m['trial']} | {ag} | {row['counted']} | {row['bad']} | {row['membership']} | "
+              f"{row['order']} | {row['early']} | {row['runs']} | {row['long']} | {row['in_long']} | "
+              f"{max(lens, default=0)} |")
+    pooled = 1 - tot["bad"] / tot["counted"] if tot["counted"] else float("nan")
+    print(f"| all | {pooled:.4f} | {tot['counted']} | {tot['bad']} | {tot['membership']} | {tot['order']} | "
+          f"{tot['early']} | {tot['runs']} | {tot['long']} | {tot['in_long']} | {tot['longest']} |")
+    if tot["counted"]:
+        print(
+            f"\npooled σ agreement {pooled:.4f}; without the first {a.early:g} s "
+            f"{1 - (tot['bad'] - tot['early']) / tot['counted']:.4f}; the short runs (< {LONG_RUN} steps) "
+            f"after the first {a.early:g} s alone cost {tot['short_late'] / tot['counted']:.4f}"
+        )
+
+if __name__ == "__main__":
+    main()
