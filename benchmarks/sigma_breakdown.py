@@ -19,8 +19,10 @@ import argparse
 import itertools
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
+from typing import Any
 
 from agentd.sim.metrics import sigma_disagreements
+from agentd.sim.record import EpisodeRecord
 from agentd.sim.runner import RunSpec, run_trial
 from agentd.sim.simulator import SENSING_NAMES
 
@@ -28,11 +30,24 @@ LONG_RUN = 5  # steps: a run this long or longer is "long"
 
 
 def _trials(text: str) -> list[int]:
+    """``0-9`` or ``1,4,7`` (or both: ``0-3,7``) as a list of trial numbers."""
     out: list[int] = []
-    for part in text.split(","):
-        a, _, b = part.partition("-")
-        out += list(range(int(a), int(b) + 1)) if b else [int(a)]
+    try:
+        for part in text.split(","):
+            a, _, b = part.partition("-")
+            out += list(range(int(a), int(b) + 1)) if b else [int(a)]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"trials must look like 0-9 or 1,4,7, not {text!r}") from None
+    if not out or min(out) < 0:
+        raise argparse.ArgumentTypeError(f"no trials (or a negative one) in {text!r}")
     return out
+
+
+def _span(trials: list[int]) -> str:
+    """``0-9`` for a contiguous range, else ``1,4,7``."""
+    if len(trials) > 1 and trials == list(range(trials[0], trials[-1] + 1)):
+        return f"{trials[0]}-{trials[-1]}"
+    return ",".join(map(str, trials))
 
 
 def runs(steps_by_zone: dict[str, list[int]]) -> list[list[int]]:
@@ -47,7 +62,7 @@ def runs(steps_by_zone: dict[str, list[int]]) -> list[list[int]]:
     return out
 
 
-def _one(args: tuple[RunSpec, int]):
+def _one(args: tuple[RunSpec, int]) -> tuple[dict[str, Any], EpisodeRecord | None]:
     return run_trial(args[0], args[1], keep_record=True)
 
 
@@ -56,16 +71,16 @@ def main() -> None:
     ap.add_argument("scenario")
     ap.add_argument("--robots", type=int, required=True)
     ap.add_argument("--sensing", default="noisy", choices=SENSING_NAMES)
-    ap.add_argument("--trials", default="0-9", help="trial numbers: 0-9 or 1,4,7 (of seed --seed)")
+    ap.add_argument("--trials", type=_trials, default="0-9", help="trials: 0-9 or 1,4,7")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--kind", default="", help="robot kinds, comma-separated, round-robin (default: Jackal)")
     ap.add_argument("--early", type=float, default=0.5, help="s: the start-up window reported apart")
     ap.add_argument("--jobs", type=int, default=1)
     a = ap.parse_args()
-    trials = _trials(a.trials)
+    trials = a.trials
     kinds = tuple(k for k in a.kind.split(",") if k)
     spec = RunSpec(a.scenario, a.robots, trials=max(trials) + 1, seed=a.seed, sensing=a.sensing, kinds=kinds)
-    print(f"{a.scenario} {a.robots} robots, --sensing {a.sensing}, seed {a.seed}, trials {a.trials}")
+    print(f"{a.scenario} {a.robots} robots, --sensing {a.sensing}, seed {a.seed}, trials {_span(trials)}")
     print("| trial | σ agreement | counted | disagreeing | membership | order | first "
           f"{a.early:g} s | runs | long runs (≥ {LONG_RUN}) | steps in long runs | longest |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
@@ -75,8 +90,8 @@ def main() -> None:
     for m, rec in results:
         counted, bad = sigma_disagreements(rec.sigma_views, rec.robot_ids)
         agree = m["sigma_agreement"]
-        if counted:
-            assert abs((counted - len(bad)) / counted - agree) < 1e-12, "disagrees with sigma_agreement"
+        if counted and abs((counted - len(bad)) / counted - agree) > 1e-12:
+            raise SystemExit(f"trial {m['trial']}: the count disagrees with sigma_agreement ({agree})")
         by_zone: dict[str, list[int]] = {}
         for d in bad:
             by_zone.setdefault(d.zone, []).append(d.step)
@@ -110,6 +125,7 @@ def main() -> None:
             f"{1 - (tot['bad'] - tot['early']) / tot['counted']:.4f}; the short runs (< {LONG_RUN} steps) "
             f"after the first {a.early:g} s alone cost {tot['short_late'] / tot['counted']:.4f}"
         )
+
 
 if __name__ == "__main__":
     main()
