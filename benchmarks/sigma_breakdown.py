@@ -18,12 +18,9 @@ from __future__ import annotations
 import argparse
 import itertools
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor
-from typing import Any
 
 from agentd.sim.metrics import sigma_disagreements
-from agentd.sim.record import EpisodeRecord
-from agentd.sim.runner import RunSpec, run_trial
+from agentd.sim.runner import RunSpec, iter_trials
 from agentd.sim.simulator import SENSING_NAMES
 
 LONG_RUN = 5  # steps: a run this long or longer is "long"
@@ -62,10 +59,6 @@ def runs(steps_by_zone: dict[str, list[int]]) -> list[list[int]]:
     return out
 
 
-def _one(args: tuple[RunSpec, int]) -> tuple[dict[str, Any], EpisodeRecord | None]:
-    return run_trial(args[0], args[1], keep_record=True)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenario")
@@ -85,9 +78,7 @@ def main() -> None:
           f"{a.early:g} s | runs | long runs (≥ {LONG_RUN}) | steps in long runs | longest |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     tot: Counter[str] = Counter()
-    with ProcessPoolExecutor(max_workers=max(1, a.jobs)) as pool:
-        results = list(pool.map(_one, [(spec, t) for t in trials]))
-    for m, rec in results:
+    for m, rec in iter_trials(spec, a.jobs, keep_records=True, only=trials):
         counted, bad = sigma_disagreements(rec.sigma_views, rec.robot_ids)
         agree = m["sigma_agreement"]
         if counted and abs((counted - len(bad)) / counted - agree) > 1e-12:

@@ -244,7 +244,7 @@ def test_sigma_disagreements_say_where_and_what_kind() -> None:
     kinds = [(d.step, d.zone, d.kind) for d in bad]
     assert kinds == [(1, "z", "order"), (2, "z", "membership"), (3, "z", "membership")]
     assert bad[0].orders == {"a": ("a", "b"), "b": ("b", "a")}
-    assert sigma_agreement(views, ids) == pytest.approx(1 - len(bad) / counted)
+    assert sigma_agreement(views, ids) == 0.25  # 1 of the 4 counted agrees
     assert sigma_disagreements([], ids) == (0, [])
 
 

@@ -8,7 +8,7 @@ it or in which order: ``--jobs 1`` and ``--jobs N`` give identical metrics.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -130,19 +130,26 @@ def _run_one(args: tuple[RunSpec, int, bool]) -> tuple[dict[str, Any], EpisodeRe
 
 
 def iter_trials(
-    spec: RunSpec, jobs: int | None = None, keep_records: bool = False
+    spec: RunSpec, jobs: int | None = None, keep_records: bool = False, only: Sequence[int] | None = None
 ) -> Iterator[tuple[dict[str, Any], EpisodeRecord | None]]:
-    """Yield (metrics, record) per trial in trial order, using ``jobs`` processes (default: all cores)."""
+    """Yield (metrics, record) per trial in trial order, using ``jobs`` processes (default: all cores).
+
+    ``only``: these trial numbers (each in ``range(spec.trials)``), in the order given, instead of
+    every trial; a trial's result does not depend on which others run."""
     # validate up front, in this process, so errors are reported once and clearly
     robot_configs(spec)
     trial_robots(spec, 0)
+    trials = list(range(spec.trials)) if only is None else [int(k) for k in only]
+    bad = [k for k in trials if not 0 <= k < spec.trials]
+    if bad:
+        raise ValueError(f"trials {bad} are outside 0..{spec.trials - 1}")
     jobs = jobs or os.cpu_count() or 1
-    work = [(spec, k, keep_records) for k in range(spec.trials)]
-    if jobs <= 1 or spec.trials == 1:
+    work = [(spec, k, keep_records) for k in trials]
+    if jobs <= 1 or len(work) <= 1:
         for w in work:
             yield _run_one(w)
         return
-    with ProcessPoolExecutor(max_workers=min(jobs, spec.trials)) as pool:
+    with ProcessPoolExecutor(max_workers=min(jobs, len(work))) as pool:
         yield from pool.map(_run_one, work)
 
 
