@@ -92,6 +92,11 @@ class WorldModel:
         )
 
 
+# m: by default (planner.line_up_slack unset), a car lines up with a plan segment whose walls come
+# this close beyond its margin
+LINEUP_SLACK = 0.15
+
+
 @dataclass(frozen=True)
 class RobotSpec:
     """A robot's static description: its config and what is derived from it once."""
@@ -447,9 +452,6 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
 SHORTCUT_LEN = 3.0  # m: a new plan's vertices this close to its start (along it, or straight) may be skipped
 HOLD_FACE_TOL = math.radians(15.0)  # rad: standing aside, a robot turns to face the lane to this
 HOLD_FOV_DEG = 20.0  # deg: going to a holding spot or the lane point, it turns in place beyond this
-# m: by default (planner.line_up_slack unset), a car lines up with a plan segment whose walls come
-# this close beyond its margin
-LINEUP_SLACK = 0.15
 LINEUP_AHEAD = 1.0  # m: the look-ahead along that segment's axis while lining up
 LINEUP_SPEED = 1.0  # m/s: how fast a robot may go while lining up on arcs
 LINEUP_HORIZON = 2.5  # m of plan: how far ahead a robot looks for a segment to line up with
