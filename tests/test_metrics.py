@@ -246,6 +246,19 @@ def test_sigma_disagreements_say_where_and_what_kind() -> None:
     assert bad[0].orders == {"a": ("a", "b"), "b": ("b", "a")}
     assert sigma_agreement(views, ids) == 0.25  # 1 of the 4 counted agrees
     assert sigma_disagreements([], ids) == (0, [])
+    # who goes first: a and b each put themselves first at step 1; at steps 2 and 3 all agree on a
+    assert [d.first_differs for d in bad] == [True, False, False]
+    assert [d.claim_first for d in bad] == [("a", "b"), ("a",), ("a",)]
+
+
+def test_a_disagreement_behind_the_first_turn_is_told_apart() -> None:
+    ids = ["a", "b", "c"]
+    views = [[{"z": ("a", "b", "c")}, {"z": ("a", "c", "b")}, {"z": ("a", "b", "c")}]]
+    _, (d,) = sigma_disagreements(views, ids)
+    assert d.kind == "order" and not d.first_differs and d.claim_first == ("a",)
+    views = [[{"z": ("b", "a", "c")}, {"z": ("a", "b", "c")}, {"z": ("a", "b", "c")}]]
+    _, (d,) = sigma_disagreements(views, ids)
+    assert d.first_differs and d.claim_first == ()  # a thinks b goes first, b thinks a does
 
 
 def test_sigma_agreement_in_episode_metrics() -> None:

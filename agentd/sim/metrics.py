@@ -215,6 +215,17 @@ class SigmaDisagreement:
     kind: str
     orders: Mapping[str, tuple[str, ...]]
 
+    @property
+    def first_differs(self) -> bool:
+        """The holders disagree on who has the first turn (not only on the turns behind it)."""
+        return len({o[0] for o in self.orders.values() if o}) > 1
+
+    @property
+    def claim_first(self) -> tuple[str, ...]:
+        """The holders whose own σ gives them the first turn: two or more is two robots that each
+        believe it is theirs to go (the conflict σ exists to prevent)."""
+        return tuple(sorted(rid for rid, o in self.orders.items() if o and o[0] == rid))
+
 
 def sigma_disagreements(
     sigma_views: Sequence[Sequence[Mapping[str, SigmaView]]], robot_ids: Sequence[str]
