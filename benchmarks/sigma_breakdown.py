@@ -5,9 +5,11 @@ Usage:
 
 For each trial: the pairs counted by ``sigma_agreement`` and those that disagree, split into
 *membership* (the robots hold σ over different robots, or a member holds none) and *order* (the
-same robots in different orders); how many disagree on who has the *first turn*, and at how many
-*two robots each hold the first turn* themselves (what σ exists to prevent; the rest are turns
-further back in the queue); how many fall in the first ``--early`` seconds (the filters are
+same robots in different orders); how many disagree on who has the *first turn*; at how many
+*two robots each hold the first turn* themselves, and at how many two robots each put themselves
+*ahead of the other*, at any turn (both would go: what σ exists to prevent; in the other
+disagreements some robot waits for one that waits too, or the turns differ where nobody's own
+place does); how many fall in the first ``--early`` seconds (the filters are
 still converging); and how they bunch into *runs* (consecutive steps, one zone): a run of one or two
 steps is a flip at a decision boundary that a robot crossed, a long run is a split that lasted, e.g.
 two still robots whose times to the zone differ by about the tie threshold. The totals line pools
@@ -77,9 +79,9 @@ def main() -> None:
     spec = RunSpec(a.scenario, a.robots, trials=max(trials) + 1, seed=a.seed, sensing=a.sensing, kinds=kinds)
     print(f"{a.scenario} {a.robots} robots, --sensing {a.sensing}, seed {a.seed}, trials {_span(trials)}")
     print("| trial | σ agreement | counted | disagreeing | membership | order | first "
-          f"{a.early:g} s | first turn differs | two claim the first turn | runs | "
+          f"{a.early:g} s | first turn differs | two claim the first turn | two each ahead | runs | "
           f"long runs (≥ {LONG_RUN}) | steps in long runs | longest |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     tot: Counter[str] = Counter()
     for m, rec in iter_trials(spec, a.jobs, keep_records=True, only=trials):
         counted, bad = sigma_disagreements(rec.sigma_views, rec.robot_ids)
@@ -101,6 +103,7 @@ def main() -> None:
             early=sum(d.step * rec.dt < a.early for d in bad),
             first=sum(d.first_differs for d in bad),
             two_first=sum(len(d.claim_first) > 1 for d in bad),
+            each_ahead=sum(bool(d.both_ahead) for d in bad),
             runs=len(lens),
             long=len(long),
             in_long=sum(long),
@@ -110,19 +113,21 @@ def main() -> None:
         tot["longest"] = max(tot["longest"], max(lens, default=0))
         ag = "–" if agree is None else f"{agree:.4f}"
         print(f"| {m['trial']} | {ag} | {row['counted']} | {row['bad']} | {row['membership']} | "
-              f"{row['order']} | {row['early']} | {row['first']} | {row['two_first']} | {row['runs']} | "
-              f"{row['long']} | {row['in_long']} | {max(lens, default=0)} |")
+              f"{row['order']} | {row['early']} | {row['first']} | {row['two_first']} | "
+              f"{row['each_ahead']} | {row['runs']} | {row['long']} | {row['in_long']} | "
+              f"{max(lens, default=0)} |")
     pooled = 1 - tot["bad"] / tot["counted"] if tot["counted"] else float("nan")
     print(f"| all | {pooled:.4f} | {tot['counted']} | {tot['bad']} | {tot['membership']} | {tot['order']} | "
-          f"{tot['early']} | {tot['first']} | {tot['two_first']} | {tot['runs']} | {tot['long']} | "
-          f"{tot['in_long']} | {tot['longest']} |")
+          f"{tot['early']} | {tot['first']} | {tot['two_first']} | {tot['each_ahead']} | {tot['runs']} | "
+          f"{tot['long']} | {tot['in_long']} | {tot['longest']} |")
     if tot["counted"]:
         print(
             f"\npooled σ agreement {pooled:.4f}; without the first {a.early:g} s "
             f"{1 - (tot['bad'] - tot['early']) / tot['counted']:.4f}; the short runs (< {LONG_RUN} steps) "
             f"after the first {a.early:g} s alone cost {tot['short_late'] / tot['counted']:.4f}; "
             f"agreement on the first turn {1 - tot['first'] / tot['counted']:.4f}, two robots holding "
-            f"the first turn at {tot['two_first']} of {tot['counted']} pairs"
+            f"the first turn at {tot['two_first']} of {tot['counted']} pairs, two each ahead of the other "
+            f"at {tot['each_ahead']}"
         )
 
 

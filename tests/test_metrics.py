@@ -249,6 +249,7 @@ def test_sigma_disagreements_say_where_and_what_kind() -> None:
     # who goes first: a and b each put themselves first at step 1; at steps 2 and 3 all agree on a
     assert [d.first_differs for d in bad] == [True, False, False]
     assert [d.claim_first for d in bad] == [("a", "b"), ("a",), ("a",)]
+    assert [d.both_ahead for d in bad] == [(("a", "b"),), (), ()]
 
 
 def test_a_disagreement_behind_the_first_turn_is_told_apart() -> None:
@@ -259,6 +260,11 @@ def test_a_disagreement_behind_the_first_turn_is_told_apart() -> None:
     views = [[{"z": ("b", "a", "c")}, {"z": ("a", "b", "c")}, {"z": ("a", "b", "c")}]]
     _, (d,) = sigma_disagreements(views, ids)
     assert d.first_differs and d.claim_first == ()  # a thinks b goes first, b thinks a does
+    assert d.both_ahead == ()  # ... so both would wait: not a pair that would both go
+    # b and c each put themselves ahead of the other, behind a: both would go second
+    views = [[{"z": ("a", "b", "c")}, {"z": ("a", "b", "c")}, {"z": ("a", "c", "b")}]]
+    _, (d,) = sigma_disagreements(views, ids)
+    assert not d.first_differs and d.claim_first == ("a",) and d.both_ahead == (("b", "c"),)
 
 
 def test_sigma_agreement_in_episode_metrics() -> None:

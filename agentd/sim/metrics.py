@@ -32,6 +32,7 @@ Definitions (units: seconds, metres, m/s; positions are base-link positions in t
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -225,6 +226,19 @@ class SigmaDisagreement:
         """The holders whose own σ gives them the first turn: two or more is two robots that each
         believe it is theirs to go (the conflict σ exists to prevent)."""
         return tuple(sorted(rid for rid, o in self.orders.items() if o and o[0] == rid))
+
+    @property
+    def both_ahead(self) -> tuple[tuple[str, str], ...]:
+        """The pairs (a, b), a < b, of holders that each put themselves ahead of the other in their
+        own σ: both would go before the other, at whatever turn. (Two robots that each put the other
+        ahead would both wait: slower, not unsafe, and not listed.)"""
+        pos = {rid: {r: q for q, r in enumerate(o)} for rid, o in self.orders.items()}
+        out = []
+        for a, b in itertools.combinations(sorted(pos), 2):
+            pa, pb = pos[a], pos[b]
+            if b in pa and a in pb and pa[a] < pa[b] and pb[b] < pb[a]:
+                out.append((a, b))
+        return tuple(out)
 
 
 def sigma_disagreements(
