@@ -223,8 +223,8 @@ class SigmaDisagreement:
 
     @property
     def claim_first(self) -> tuple[str, ...]:
-        """The holders whose own σ gives them the first turn: two or more is two robots that each
-        believe it is theirs to go (the conflict σ exists to prevent)."""
+        """The holders whose own σ gives them the first turn. Two or more means two robots each
+        believe the turn to go is theirs: the conflict that σ exists to prevent."""
         return tuple(sorted(rid for rid, o in self.orders.items() if o and o[0] == rid))
 
     @property
