@@ -172,6 +172,51 @@ def test_headway_slows_only_as_much_as_needed(c: tuple[Conflict, Fleet, float]) 
         assert cap == pytest.approx(expected, rel=1e-9)
 
 
+# --------------------------------------------------------------------------- headway_from "pass"
+
+
+def test_headway_from_pass_runs_from_when_the_predecessor_passed() -> None:
+    # r0 is 0.4 m past the point at V = 1 m/s: it passed 0.4 s ago; h = 0.3 + 0.5 = 0.8 s.
+    # r1, 0.5 m to go: "now" counts r0 as at the point now, t = max(0.5, 0 + 0.8) = 0.8 s;
+    # "pass" as 0.4 s ago, t = max(0.5, -0.4 + 0.8) = 0.5 s, its own time
+    conflict, fleet = make([0, 1], s=[-0.4, 0.5], vmax=[1.0, 1.0])
+    assert headway(conflict, fleet, 1, 0.3) == pytest.approx(0.5 / 0.8)
+    assert headway(conflict, fleet, 1, 0.3, headway_from="now") == pytest.approx(0.5 / 0.8)
+    assert headway(conflict, fleet, 1, 0.3, headway_from="pass") == pytest.approx(1.0)
+    # r1 0.2 m from the point: t = max(0.2, 0.4) = 0.4 s
+    conflict, fleet = make([0, 1], s=[-0.4, 0.2], vmax=[1.0, 1.0])
+    assert headway(conflict, fleet, 1, 0.3, headway_from="pass") == pytest.approx(0.2 / 0.4)
+    # the chain goes on from there: r2 0.9 m out, t = max(0.9, 0.4 + 0.8) = 1.2 s
+    conflict, fleet = make([0, 1, 2], s=[-0.4, 0.2, 0.9], vmax=[1.0, 1.0, 1.0])
+    assert headway(conflict, fleet, 2, 0.3, headway_from="pass") == pytest.approx(0.9 / 1.2)
+    # a predecessor not yet at the point is scheduled as before, and a robot past it is never capped
+    conflict, fleet = make([0, 1], s=[1.0, 1.2], vmax=[1.0, 1.0])
+    assert headway(conflict, fleet, 1, 0.3, headway_from="pass") == pytest.approx(1.2 / 1.8)
+    conflict, fleet = make([0, 1], s=[-0.4, -0.1], vmax=[1.0, 1.0])
+    assert headway(conflict, fleet, 1, 0.3, headway_from="pass") == math.inf
+
+
+def test_headway_from_reaches_gated_headway_and_by_zone_kind() -> None:
+    # r1 inside the zone (committed) 0.5 m from the point, r0 0.4 m past it: the gate is not in the
+    # way, and the cap is the headway's in both policies
+    conflict, fleet = make([0, 1], s=[-0.4, 0.5], vmax=[1.0, 1.0])
+    conflict = replace(conflict, distance=np.array([0.0, 0.0]), kind="passage")
+    for policy in (gated_headway, by_zone_kind):
+        assert policy(conflict, fleet, 1, 0.3) == pytest.approx(0.5 / 0.8)
+        assert policy(conflict, fleet, 1, 0.3, headway_from="pass") == pytest.approx(1.0)
+    # inverse-sigma ignores it
+    plain = inverse_sigma(conflict, fleet, 1, 0.3)
+    assert inverse_sigma(conflict, fleet, 1, 0.3, headway_from="pass") == plain
+
+
+def test_headway_from_config() -> None:
+    assert load_robot_config("f110").priority.headway_from == "pass"
+    assert load_robot_config("jackal").priority.headway_from == "now"
+    assert load_robot_config("spot").priority.headway_from == "now"
+    with pytest.raises(ValidationError):
+        PriorityConfig(headway_from="later")
+
+
 # --------------------------------------------------------------------------- by-zone-kind
 
 

@@ -187,6 +187,12 @@ class PriorityConfig(_Strict):
         "junctions), gated-headway, headway or inverse-sigma",
     )
     headway_s: float = Field(0.3, ge=0, le=30, description="extra time headway between turns (s)")
+    headway_from: Literal["now", "pass"] = Field(
+        "now",
+        description="when the robot ahead has passed the conflict point, the headway runs from "
+        "'now' (as if it were at the point now) or from its 'pass' (−s/V ago, s its signed distance "
+        "to the point, V its max speed)",
+    )
     detect_dist: float = Field(3.0, gt=0, le=50, description="join a conflict this close to its zone (m)")
     heading_tol_deg: float = Field(75.0, gt=0, le=180, description="'heading toward the zone' tolerance")
 

@@ -15,7 +15,14 @@ name; the robot config's ``priority.speed_policy`` (or ``agentd run --speed-poli
   than s_q / t_q to meet that time. The first robot is never slowed, robots far behind are slowed
   only as much as needed, and the spacing at the bottleneck is about one body length plus
   ``headway_s`` of travel: close to the physical flow limit, without the V_MAX/σ crawl of late turns.
-  A robot past the conflict point is never capped.
+  A robot past the conflict point is never capped. A predecessor past the point (s < 0) counts
+  as at the point now (t = 0; ``headway_from`` "now", the default), or, with the robot config's
+  ``priority.headway_from: pass`` (the F1/10's), as having reached it −s/V ago, so that the
+  headway runs from when it passed. With "now", a follower is held to s/h once its predecessor is
+  through and slows down as it nears the point, although the predecessor is already h or more
+  ahead: lab doorway, 3 cars, seed 1, r1's cap fell from 1.24 to 0.80 m/s in the 0.45 s after
+  the car ahead crossed. With "pass", 25 trials at each of seeds 1–5: flow 1.65 instead of 1.44
+  (m·s)⁻¹ on average, 124 successes instead of 122 (``benchmarks/results/variants-1502013/``).
 * ``gated-headway`` — ``headway`` plus a stop line: a robot whose turn has not come stays out of
   the zone, braking (at ``GATE_DECEL``) to stop ``GATE_MARGIN`` short of its edge, until the robot
   ahead of it in σ lets it in: a robot going the same way once it is a body length plus
@@ -40,7 +47,7 @@ from agentd.priority.conflict import Fleet
 from agentd.priority.sigma import Conflict
 from agentd.world.zones import JUNCTION, PASSAGE
 
-SpeedPolicy = Callable[[Conflict, Fleet, int, float], float]
+SpeedPolicy = Callable[..., float]  # (conflict, fleet, me, headway_s, *, headway_from="now") -> m/s
 
 GATE_DECEL = 1.0  # m/s², gentle enough for every bundled robot kind
 GATE_MARGIN = 0.15  # m short of the zone edge
@@ -75,7 +82,9 @@ def get_speed_policy(name: str) -> SpeedPolicy:
 
 
 @speed_policy("inverse-sigma")
-def inverse_sigma(conflict: Conflict, fleet: Fleet, me: int, headway_s: float) -> float:
+def inverse_sigma(
+    conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *, headway_from: str = "now"
+) -> float:
     """V_MAX/σ (the paper)."""
     sigma = conflict.order.index(me) + 1
     v_max = float(fleet.max_speed[conflict.order[0]])
@@ -83,14 +92,17 @@ def inverse_sigma(conflict: Conflict, fleet: Fleet, me: int, headway_s: float) -
 
 
 @speed_policy("headway")
-def headway(conflict: Conflict, fleet: Fleet, me: int, headway_s: float) -> float:
+def headway(
+    conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *, headway_from: str = "now"
+) -> float:
     """Time-headway reservation at the conflict point (see module docs)."""
     s = conflict.progress
     t_prev = -math.inf
     prev = -1
     for i in conflict.order:
         v = max(float(fleet.max_speed[i]), 1e-3)
-        own = max(float(s[i]), 0.0) / v
+        # a predecessor past the point (s < 0): at the point now, or there −s/V ago ("pass")
+        own = (float(s[i]) if headway_from == "pass" and i != me else max(float(s[i]), 0.0)) / v
         if prev < 0:
             t = own
         else:
@@ -107,9 +119,11 @@ def headway(conflict: Conflict, fleet: Fleet, me: int, headway_s: float) -> floa
 
 
 @speed_policy("gated-headway")
-def gated_headway(conflict: Conflict, fleet: Fleet, me: int, headway_s: float) -> float:
+def gated_headway(
+    conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *, headway_from: str = "now"
+) -> float:
     """``headway``, and wait outside the zone until the predecessor has passed the conflict point."""
-    cap = headway(conflict, fleet, me, headway_s)
+    cap = headway(conflict, fleet, me, headway_s, headway_from=headway_from)
     q = conflict.order.index(me)
     if q == 0 or conflict.distance is None:
         return cap
@@ -165,6 +179,9 @@ def zone_policy(name: str, kind: str) -> str:
 
 
 @speed_policy("by-zone-kind")
-def by_zone_kind(conflict: Conflict, fleet: Fleet, me: int, headway_s: float) -> float:
+def by_zone_kind(
+    conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *, headway_from: str = "now"
+) -> float:
     """The policy ``ZONE_KIND_POLICY`` names for this conflict's zone kind."""
-    return SPEED_POLICIES[zone_policy("by-zone-kind", conflict.kind)](conflict, fleet, me, headway_s)
+    policy = SPEED_POLICIES[zone_policy("by-zone-kind", conflict.kind)]
+    return policy(conflict, fleet, me, headway_s, headway_from=headway_from)

@@ -17,6 +17,8 @@ limits:
 planner:
   obstacle_margin: 0.08     # m
   carrot_dist: 1.5
+priority:
+  headway_from: pass        # the headway behind the car ahead runs from when it passed the gap
 localization: {source: odometry}   # pose = integrated VESC odometry, starting at (0, 0, 0) on open
 driver:
   name: f110
