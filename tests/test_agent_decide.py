@@ -433,9 +433,8 @@ def test_lab_cars_keep_their_turn_and_drive_a_searched_path_at_full_speed(
     # doorway-lab seed 1 at 0a91cd2: in trial 3 the first car stopped for the predicted paths of the
     # cars behind it in σ and lost its turn; every car was held to LINEUP_SPEED (1.0 m/s) on its path
     from agentd.agent import LINEUP_SPEED
-    from agentd.sim.runner import RunSpec, run_trial
-
     from agentd.sim.metrics import gap_crossing_times
+    from agentd.sim.runner import RunSpec, run_trial
 
     m, rec = run_trial(RunSpec("doorway-lab", 3, trials=25, seed=1), trial, keep_record=True)
     assert m["success"] == 1.0 and m["collisions"] == 0
@@ -451,7 +450,7 @@ def test_lab_cars_keep_their_turn_and_drive_a_searched_path_at_full_speed(
     through = int(crossed[i] / rec.dt)
     assert all(v[i]["door"][0] == first for v in rec.sigma_views[:through] if "door" in v[i])
     if trial == 2:
-        # every car was held to LINEUP_SPEED; trial 3's makespan (4.2 s at 1502013, 6.5 s with
+        # every car was held to LINEUP_SPEED; trial 3's makespan (4.9 s at 1502013, 6.5 s with
         # the F1/10's headway_from "pass") is set by how the third car comes to the gap, not by
         # the first car's turn, which the lines above check
         assert m["makespan_s"] < makespan_before

@@ -20,9 +20,10 @@ name; the robot config's ``priority.speed_policy`` (or ``agentd run --speed-poli
   ``priority.headway_from: pass`` (the F1/10's), as having reached it −s/V ago, so that the
   headway runs from when it passed. With "now", a follower is held to s/h once its predecessor is
   through and slows down as it nears the point, although the predecessor is already h or more
-  ahead: lab doorway, 3 cars, seed 1, r1's cap fell from 1.24 to 0.80 m/s in the 0.45 s after
-  the car ahead crossed. With "pass", 25 trials at each of seeds 1–5: flow 1.65 instead of 1.44
-  (m·s)⁻¹ on average, 124 successes instead of 122 (``benchmarks/results/variants-1502013/``).
+  ahead: lab doorway, 3 cars, seed 1, trial 18, r1's cap fell from 1.42 to 0.77 m/s between
+  1.6 and 2.0 s, after the car ahead had crossed at 1.35 s, until that car left the conflict set.
+  With "pass", 25 trials at each of seeds 1–5: flow 1.65 instead of 1.44 (m·s)⁻¹ on average,
+  124 successes instead of 122 (``benchmarks/results/variants-1502013/``).
 * ``gated-headway`` — ``headway`` plus a stop line: a robot whose turn has not come stays out of
   the zone, braking (at ``GATE_DECEL``) to stop ``GATE_MARGIN`` short of its edge, until the robot
   ahead of it in σ lets it in: a robot going the same way once it is a body length plus
