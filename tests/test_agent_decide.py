@@ -426,9 +426,9 @@ def test_robots_after_this_one_in_sigma_count_where_they_are_not_where_they_head
     assert np.array_equal(rows(held_now), rows(now))  # where it is still counts
 
 
-@pytest.mark.parametrize(("trial", "makespan_before"), [(2, 14.65), (3, 5.35)])
+@pytest.mark.parametrize(("trial", "makespan_before"), [(2, 14.65), (3, None)])
 def test_lab_cars_keep_their_turn_and_drive_a_searched_path_at_full_speed(
-    trial: int, makespan_before: float
+    trial: int, makespan_before: float | None
 ) -> None:
     # doorway-lab seed 1 at 0a91cd2: in trial 3 the first car stopped for the predicted paths of the
     # cars behind it in σ and lost its turn; every car was held to LINEUP_SPEED (1.0 m/s) on its path
@@ -449,10 +449,10 @@ def test_lab_cars_keep_their_turn_and_drive_a_searched_path_at_full_speed(
     assert int(np.argmin(crossed)) == i
     through = int(crossed[i] / rec.dt)
     assert all(v[i]["door"][0] == first for v in rec.sigma_views[:through] if "door" in v[i])
-    if trial == 2:
-        # every car was held to LINEUP_SPEED; trial 3's makespan (4.9 s at 1502013, 6.5 s with
-        # the F1/10's headway_from "pass") is set by how the third car comes to the gap, not by
-        # the first car's turn, which the lines above check
+    if makespan_before is not None:
+        # trial 2: every car was held to LINEUP_SPEED. Trial 3's makespan (5.35 s bound before,
+        # 4.9 s at 1502013, 6.5 s with the F1/10's headway_from "pass") is set by how the third car
+        # comes to the gap, not by the first car's turn, which the lines above check
         assert m["makespan_s"] < makespan_before
 
 

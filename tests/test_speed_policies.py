@@ -295,5 +295,7 @@ def test_registered_policy_becomes_valid_in_config() -> None:
         assert PriorityConfig(speed_policy=name).speed_policy == name
         conflict, fleet = make([0, 1], s=[1.0, 1.0], vmax=[1.0, 1.0])
         assert get_speed_policy(name)(conflict, fleet, 1, 0.3) == 0.25
+        # registered in the plain four-argument form: called as snupi_priority calls every policy
+        assert get_speed_policy(name)(conflict, fleet, 1, 0.3, headway_from="pass") == 0.25
     finally:
         SPEED_POLICIES.pop(name, None)

@@ -2,6 +2,8 @@
 
 Each policy is a pure function ``(conflict, fleet, me, headway_s) -> cap`` (m/s) registered by
 name; the robot config's ``priority.speed_policy`` (or ``agentd run --speed-policy``) selects one.
+A policy may also take the keyword ``headway_from`` (the config's ``priority.headway_from``); one
+registered without it is called without it.
 
 * ``inverse-sigma`` — the paper: V_max(σ) = V_MAX/σ, V_MAX the max speed gossiped by the robot
   with σ = 1.
@@ -40,15 +42,25 @@ name; the robot config's ``priority.speed_policy`` (or ``agentd run --speed-poli
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable
+from typing import Protocol
 
 from agentd.priority.aside import oncoming_ahead
 from agentd.priority.conflict import Fleet
 from agentd.priority.sigma import Conflict
 from agentd.world.zones import JUNCTION, PASSAGE
 
-SpeedPolicy = Callable[..., float]  # (conflict, fleet, me, headway_s, *, headway_from="now") -> m/s
+
+class SpeedPolicy(Protocol):
+    """``(conflict, fleet, me, headway_s, *, headway_from) -> cap`` (m/s): the speed cap of fleet
+    index ``me``; ``headway_s`` and ``headway_from`` as in the robot config's ``priority``."""
+
+    def __call__(
+        self, conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *, headway_from: str = "now"
+    ) -> float: ...
+
 
 GATE_DECEL = 1.0  # m/s², gentle enough for every bundled robot kind
 GATE_MARGIN = 0.15  # m short of the zone edge
@@ -61,9 +73,23 @@ QUEUE_DEPTH = 0.0  # m: the deepest queue slot (0: every waiting robot holds at 
 SPEED_POLICIES: dict[str, SpeedPolicy] = {}
 
 
-def speed_policy(name: str) -> Callable[[SpeedPolicy], SpeedPolicy]:
-    def register(fn: SpeedPolicy) -> SpeedPolicy:
-        SPEED_POLICIES[name] = fn
+def speed_policy(name: str) -> Callable[[Callable[..., float]], Callable[..., float]]:
+    """Register a policy under ``name``. One that does not take ``headway_from`` (the plain
+    ``(conflict, fleet, me, headway_s)`` form) is registered behind an adapter that drops it."""
+
+    def register(fn: Callable[..., float]) -> Callable[..., float]:
+        params = inspect.signature(fn).parameters
+        takes = "headway_from" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
+        if takes:
+            SPEED_POLICIES[name] = fn
+        else:
+
+            def adapted(
+                conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *, headway_from: str = "now"
+            ) -> float:
+                return fn(conflict, fleet, me, headway_s)
+
+            SPEED_POLICIES[name] = adapted
         return fn
 
     return register
