@@ -72,6 +72,16 @@ class CarPathState:
     final: bool = False
 
 
+def _still_robots(obs: Observation, reach: float) -> list:
+    """The other robots standing still (slower than ``STILL``) within ``reach`` m."""
+    own = obs.own.pose
+    return [
+        o
+        for o in obs.others
+        if o.twist.speed < STILL and math.hypot(o.pose.x - own.x, o.pose.y - own.y) < reach
+    ]
+
+
 def search_obstacles(obs: Observation) -> np.ndarray:
     """What a search avoids (map frame, m): the walls within reach, sampled every half grid cell
     (the map's point cloud is too sparse for the search's 5 cm discs), and the outlines of the
@@ -88,15 +98,35 @@ def search_obstacles(obs: Observation) -> np.ndarray:
         obstacles = sample_segments(walls[near], 0.5 * RES)
     else:
         obstacles = np.zeros((0, 2))
-    still = [
-        o
-        for o in obs.others
-        if o.twist.speed < STILL and math.hypot(o.pose.x - own.x, o.pose.y - own.y) < reach
-    ]
+    still = _still_robots(obs, reach)
     if still:
         pts, _ = robots_points(still, pcfg.point_spacing, 0.0, inflate=pcfg.robot_margin)
         obstacles = np.concatenate((obstacles, pts))
     return obstacles
+
+
+def recheck_obstacles(obs: Observation) -> np.ndarray:
+    """What a kept path is re-checked against (map frame, m): the outlines of the robots standing
+    still, grown by ``planner.keep_path_margin`` (unset: the robot margin, as the search), and no
+    walls.
+
+    The walls are not re-checked: they have not moved since the search, which kept its margin
+    from them on its grid; re-checked exactly, a path the grid passed can come out a centimetre
+    short at a jamb, and the car searched again at full speed 0.3 m before a 0.5 m gap, found a
+    path with cusps and stalled in the gap (doorway-lab, seed 1, trial 23, once the margin below
+    was set). A ``keep_path_margin`` under the robot margin is a hysteresis band: the search
+    keeps the robot margin, a kept path is dropped only for a robot that stopped nearer. The
+    F1/10 sets 0: a car waiting at its stop line beside the path, its margin grazing the rear of
+    another car's body as it drove by, made that car brake from 1.5 m/s and back up (seed 1,
+    trial 1). :func:`follow` still checks every cycle's arc against the walls and the robots,
+    standing (with the robot margin as a band it may not go deeper into) and moving."""
+    still = _still_robots(obs, REACH + 2.0)
+    if not still:
+        return np.zeros((0, 2))
+    pcfg = obs.spec.config.planner
+    grow = pcfg.robot_margin if pcfg.keep_path_margin is None else pcfg.keep_path_margin
+    pts, _ = robots_points(still, pcfg.point_spacing, 0.0, inflate=grow)
+    return pts
 
 
 def update(obs: Observation, memory: Memory, near_gap: bool, goal: tuple[float, float]) -> CarPathState:
@@ -106,10 +136,10 @@ def update(obs: Observation, memory: Memory, near_gap: bool, goal: tuple[float, 
     A car searches when a tight gap is near on its plan (``near_gap``), to the goal (m, map frame)
     if that lies within ``REACH`` m of plan, else to the plan's point that far on. It keeps the
     path while it stays on it (``DEVIATION``, ``HEADING``) and clear of the robots that have
-    stopped since (checked every ``RECHECK_S``); it searches again when it strays, when the path
-    is used up, blocked or dropped by :func:`follow`, and, once it has searched to its goal,
-    whenever it has none until it arrives. A failed search leaves the lineup carrot and the arcs
-    in charge until the next try."""
+    stopped since (:func:`recheck_obstacles`; checked every ``RECHECK_S``); it searches again
+    when it strays, when the path is used up, blocked or dropped by :func:`follow`, and, once it
+    has searched to its goal, whenever it has none until it arrives. A failed search leaves the
+    lineup carrot and the arcs in charge until the next try."""
     car: CarPathState = memory.car
     own = obs.own.pose
     pos = np.array([own.x, own.y])
@@ -133,11 +163,11 @@ def update(obs: Observation, memory: Memory, near_gap: bool, goal: tuple[float, 
         return replace(car, path=path, k=k)
     spec, pcfg = obs.spec, obs.spec.config.planner
     fp = spec.footprint
-    obstacles = search_obstacles(obs)
     if path is not None and path_clear(
-        path, k, obstacles, fp.front, fp.rear, fp.half_width, pcfg.obstacle_margin
+        path, k, recheck_obstacles(obs), fp.front, fp.rear, fp.half_width, pcfg.obstacle_margin
     ):
         return replace(car, path=path, k=k, checked_at=obs.t)
+    obstacles = search_obstacles(obs)
     plan = memory.plan
     assert plan is not None
     _, proj, _ = closest_segment(plan, pos, min(memory.progress, max(len(plan) - 2, 0)))

@@ -5,14 +5,18 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from pydantic import ValidationError
 
 from agentd import manoeuvre
-from agentd.core.types import Footprint, Pose
+from agentd.agent import Memory, Observation, RobotSpec, decide
+from agentd.core.config import PlannerConfig, load_robot_config
+from agentd.core.types import Footprint, Pose, RobotState, Twist
 from agentd.planner.carpath import (
     CURV_SHARES,
     CURV_SLACK,
@@ -22,6 +26,7 @@ from agentd.planner.carpath import (
     plan_car_path,
 )
 from agentd.planner.obstacles import outline_points
+from agentd.sim.metrics import gap_crossing_times
 from agentd.sim.runner import RunSpec, _world, run_trial
 
 FRONT, REAR, HW, MARGIN, KMAX = 0.265, -0.265, 0.12, 0.08, 1.68
@@ -181,3 +186,76 @@ def test_doorway_lab_trials_that_failed_before_the_search_succeed(trial: int) ->
     # and 13 ended by the deadlock rule (the first car across the gap's axis at 60°)
     m, _ = run_trial(RunSpec("doorway-lab", 3, trials=25, seed=1), trial)
     assert m["success"] == 1.0 and m["collisions"] == 0.0
+
+
+def _car_at_start_with_a_path(keep_path_margin: float | None) -> tuple[Observation, Memory]:
+    """An F1/10 on the lab doorway's axis 1.6 m before the gap, bound straight through it, after
+    its first cycle (which searched its path)."""
+    cfg = load_robot_config("f110")
+    planner = cfg.planner.model_copy(update={"keep_path_margin": keep_path_margin})
+    cfg = cfg.model_copy(update={"planner": planner})
+    spec = RobotSpec("r0", cfg)
+    w = _world("doorway-lab")
+    own = RobotState("r0", Pose(-1.6, 0.0, 0.0), Twist(), spec.footprint, spec.limits.max_speed, stamp=0.0)
+    obs = Observation(0.0, own, (), (1.2, 0.0), spec, w, 0.025)
+    _, mem = decide(obs, Memory())
+    assert mem.car.path is not None
+    return obs, mem
+
+
+def test_the_f110_keeps_its_path_past_the_robot_margin() -> None:
+    assert load_robot_config("f110").planner.keep_path_margin == 0.0
+    assert load_robot_config("f110-vesc").planner.keep_path_margin == 0.0
+    assert load_robot_config("spot").planner.keep_path_margin is None  # the robot margin
+    assert load_robot_config("jackal").planner.keep_path_margin is None
+    with pytest.raises(ValidationError):
+        PlannerConfig(keep_path_margin=-0.1)
+
+
+@pytest.mark.parametrize(
+    ("side", "keep_path_margin", "kept"), [(0.36, 0.0, True), (0.28, 0.0, False), (0.36, None, False)]
+)
+def test_a_kept_path_is_dropped_for_a_robot_that_stopped_on_it_not_beside_it(
+    side: float, keep_path_margin: float | None, kept: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # another car stops beside the path, parallel to it, after the search. At 0.36 m between
+    # centre lines its bare outline is 0.12 m from the car's side: inside the robot margin the
+    # search keeps (0.08 + 0.1 m), outside the obstacle margin (0.08 m). With the F1/10's
+    # keep_path_margin 0 the path is kept, and the arcs keep the margin as a band while the car
+    # drives by (seed 1 trial 1 at 592889f: the car braked from 1.5 m/s and backed up 1.1 m for a
+    # car waiting at its stop line); unset (the robot margin) the car searches again. At 0.28 m
+    # the outline is 0.04 m off the car's side, within the obstacle margin: it searches again.
+    obs, mem = _car_at_start_with_a_path(keep_path_margin)
+    path = mem.car.path
+    assert np.allclose(path.poses[:8, 1], 0.0, atol=0.02)  # straight along the axis for 1.4 m
+    searched = []
+    search = manoeuvre.plan_car_path
+    monkeypatch.setattr(manoeuvre, "plan_car_path", lambda *a, **kw: searched.append(1) or search(*a, **kw))
+    spec = obs.spec
+    other = RobotState("r1", Pose(-1.0, side, 0.0), Twist(), CAR, spec.limits.max_speed, stamp=0.3)
+    later = Observation(0.3, replace(obs.own, stamp=0.3), (other,), obs.goal, spec, obs.world, 0.025)
+    car = manoeuvre.update(later, mem, True, obs.goal)
+    assert car.checked_at == 0.3  # re-checked at this cycle
+    assert (not searched) is kept
+    if kept:
+        assert car.path is path
+
+
+@pytest.mark.parametrize("trial", [1, 23])
+def test_lab_cars_reach_the_gap_without_backing_up(trial: int) -> None:
+    # at 592889f, trial 1's second car braked from 1.5 m/s 0.6 m before the gap and backed up for
+    # 1.1 s (a car waiting at its stop line grazed its path with the robot margin); with that
+    # alone mended, trial 23's last car re-checked its path exactly against the jamb, came out a
+    # centimetre short of the margin the search's grid had kept, searched again at full speed
+    # 0.3 m before the gap and stalled in it for the rest of the episode
+    m, rec = run_trial(RunSpec("doorway-lab", 3, trials=25, seed=1), trial, keep_record=True)
+    assert m["success"] == 1.0 and m["collisions"] == 0.0
+    crossed = gap_crossing_times(rec)
+    assert np.all(np.isfinite(crossed))
+    poses = rec.poses
+    step = np.diff(poses[:, :, :2], axis=0)
+    forward = step[..., 0] * np.cos(poses[:-1, :, 2]) + step[..., 1] * np.sin(poses[:-1, :, 2])
+    t = np.arange(len(forward)) * rec.dt
+    for i in range(len(rec.robot_ids)):
+        before = t < crossed[i]
+        assert not np.any(forward[before, i] < -1e-4), rec.robot_ids[i]

@@ -176,6 +176,15 @@ class PlannerConfig(_Strict):
         "curvature-bounded path, forward and backing, through it (agentd.manoeuvre); unset: 0.15 "
         "for a car, never for a robot that turns in place (set it for long ones such as Spot)",
     )
+    keep_path_margin: float | None = Field(
+        None,
+        ge=0,
+        le=1,
+        description="a searched path (see line_up_slack) is kept until a robot stops within this "
+        "distance (m) of it beyond obstacle_margin; the search keeps robot_margin, so less is a "
+        "hysteresis band (a car that drops its path at speed often needs to back up to find "
+        "another); unset: robot_margin",
+    )
     point_spacing: float = Field(0.1, gt=0.005, le=0.5, description="wall/robot sampling spacing (m)")
     weights: CriticWeights = CriticWeights()
 

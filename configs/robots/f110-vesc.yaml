@@ -17,6 +17,7 @@ limits:
 planner:
   obstacle_margin: 0.08     # m
   carrot_dist: 1.5
+  keep_path_margin: 0.0     # m; a searched path is dropped only for a robot stopped within obstacle_margin of it
 priority:
   headway_from: pass        # the headway behind the car ahead runs from when it passed the gap
 localization: {source: odometry}   # pose = integrated VESC odometry, starting at (0, 0, 0) on open

@@ -16,6 +16,7 @@ limits:
 planner:
   obstacle_margin: 0.08     # m; 0.24 + 2·0.08 = 0.40 m passes the 0.5 m lab doorway
   carrot_dist: 1.5
+  keep_path_margin: 0.0     # m; a searched path is dropped only for a robot stopped within obstacle_margin of it
 priority:
   headway_from: pass        # the headway behind the car ahead runs from when it passed the gap
 localization: {source: exact}
