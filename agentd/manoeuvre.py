@@ -112,7 +112,7 @@ def recheck_obstacles(obs: Observation) -> np.ndarray:
 
     The walls are not re-checked: they have not moved since the search, which kept its margin
     from them on its grid; re-checked exactly, a path the grid passed can come out a centimetre
-    short at a jamb, and the car searched again at full speed 0.3 m before a 0.5 m gap, found a
+    short at a jamb, and the car searched again at full speed 0.5 m before a 0.5 m gap, found a
     path with cusps and stalled in the gap (doorway-lab, seed 1, trial 23, once the margin below
     was set). A ``keep_path_margin`` under the robot margin is a hysteresis band: the search
     keeps the robot margin, a kept path is dropped only for a robot that stopped nearer. The

@@ -247,7 +247,7 @@ def test_lab_cars_reach_the_gap_without_backing_up(trial: int) -> None:
     # 1.1 s (a car waiting at its stop line grazed its path with the robot margin); with that
     # alone mended, trial 23's last car re-checked its path exactly against the jamb, came out a
     # centimetre short of the margin the search's grid had kept, searched again at full speed
-    # 0.3 m before the gap and stalled in it for the rest of the episode
+    # 0.5 m before the gap and stalled in it, backing and filling until the trial failed
     m, rec = run_trial(RunSpec("doorway-lab", 3, trials=25, seed=1), trial, keep_record=True)
     assert m["success"] == 1.0 and m["collisions"] == 0.0
     crossed = gap_crossing_times(rec)

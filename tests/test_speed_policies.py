@@ -217,6 +217,49 @@ def test_headway_from_config() -> None:
         PriorityConfig(headway_from="later")
 
 
+# --------------------------------------------------------------------------- gate_release "predicted"
+
+
+def _crossing(pred_speed: float, pred_distance: float, pred_heading: float = 0.8) -> tuple[Conflict, Fleet]:
+    # r0 first, 0.3 m short of the conflict point, heading across r1's way (0.8 rad: crossing,
+    # neither following nor head-on); r1 second, 1.2 m short, 0.9 m outside the zone
+    conflict, fleet = make([0, 1], s=[0.3, 1.2], vmax=[1.5, 1.5])
+    fleet = replace(
+        fleet, heading=np.array([pred_heading, 0.0]), speed=np.array([pred_speed, 0.0])
+    )
+    return replace(conflict, distance=np.array([pred_distance, 0.9]), kind="passage"), fleet
+
+
+def test_gate_release_predicted_lets_a_follower_go_once_the_one_ahead_will_pass_first() -> None:
+    stop_line = math.sqrt(2.0 * 1.0 * (0.9 - 0.15))  # braking to 0.15 m short of the zone edge
+    conflict, fleet = _crossing(1.0, 0.0)  # inside the zone at 1 m/s: at the point in 0.3 s
+    free = headway(conflict, fleet, 1, 0.3)
+    assert free > stop_line
+    assert gated_headway(conflict, fleet, 1, 0.3) == pytest.approx(stop_line)  # "passed": held
+    assert gated_headway(conflict, fleet, 1, 0.3, gate_release="predicted") == pytest.approx(free)
+    # r1 could reach the point in 1.2 / 1.5 = 0.8 s: r0 at 0.4 m/s takes 0.75 s
+    slow, fleet_slow = _crossing(0.4, 0.0)
+    assert gated_headway(slow, fleet_slow, 1, 0.3, gate_release="predicted") > stop_line
+    slower, fleet_slower = _crossing(0.35, 0.0)  # 0.86 s: r1 could be there first
+    assert gated_headway(slower, fleet_slower, 1, 0.3, gate_release="predicted") == pytest.approx(stop_line)
+    # not while r0 is outside the zone, nearly still (under RELEASE_SPEED 0.3 m/s), or head-on
+    for c, f in (_crossing(1.0, 0.1), _crossing(0.25, 0.0), _crossing(1.0, 0.0, math.pi)):
+        assert gated_headway(c, f, 1, 0.3, gate_release="predicted") == pytest.approx(
+            gated_headway(c, f, 1, 0.3)
+        )
+        assert gated_headway(c, f, 1, 0.3) <= stop_line + 1e-9
+    # by-zone-kind passes it on in a passage
+    assert by_zone_kind(conflict, fleet, 1, 0.3, gate_release="predicted") == pytest.approx(free)
+
+
+def test_gate_release_config() -> None:
+    # "predicted" is not on by default, not even for the F1/10 (see the module docs)
+    for kind in ("f110", "f110-vesc", "jackal", "spot"):
+        assert load_robot_config(kind).priority.gate_release == "passed"
+    with pytest.raises(ValidationError):
+        PriorityConfig(gate_release="early")
+
+
 # --------------------------------------------------------------------------- by-zone-kind
 
 
@@ -297,5 +340,20 @@ def test_registered_policy_becomes_valid_in_config() -> None:
         assert get_speed_policy(name)(conflict, fleet, 1, 0.3) == 0.25
         # registered in the plain four-argument form: called as snupi_priority calls every policy
         assert get_speed_policy(name)(conflict, fleet, 1, 0.3, headway_from="pass") == 0.25
+        assert (
+            get_speed_policy(name)(conflict, fleet, 1, 0.3, headway_from="pass", gate_release="predicted")
+            == 0.25
+        )
+        # one that takes some of the options gets those and no others
+        seen: list[dict[str, str]] = []
+
+        @speed_policy(name)
+        def picky(conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *, gate_release: str) -> float:
+            seen.append({"gate_release": gate_release})
+            return 0.5
+
+        policy = get_speed_policy(name)
+        assert policy(conflict, fleet, 1, 0.3, headway_from="pass", gate_release="predicted") == 0.5
+        assert seen == [{"gate_release": "predicted"}]
     finally:
         SPEED_POLICIES.pop(name, None)

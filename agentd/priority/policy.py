@@ -205,7 +205,14 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
         views[z.name] = tuple(fleet.ids[i] for i in conflict.order)
         sigma[z.name] = conflict.order.index(0) + 1
         if len(conflict.order) >= 2:
-            caps[z.name] = policy(conflict, fleet, 0, pcfg.headway_s, headway_from=pcfg.headway_from)
+            caps[z.name] = policy(
+                conflict,
+                fleet,
+                0,
+                pcfg.headway_s,
+                headway_from=pcfg.headway_from,
+                gate_release=pcfg.gate_release,
+            )
     hold, rejoin, slow_until = None, None, -math.inf
     if memory.plan is not None and not memory.arrived:
         hold = _stand_aside(obs, memory, prev.hold, fleet, found, pcfg.speed_policy, reach)

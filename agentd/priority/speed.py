@@ -2,8 +2,9 @@
 
 Each policy is a pure function ``(conflict, fleet, me, headway_s) -> cap`` (m/s) registered by
 name; the robot config's ``priority.speed_policy`` (or ``agentd run --speed-policy``) selects one.
-A policy may also take the keyword ``headway_from`` (the config's ``priority.headway_from``); one
-registered without it is called without it.
+A policy may also take the keywords ``headway_from`` and ``gate_release`` (the config's
+``priority.headway_from`` and ``priority.gate_release``); one registered without them is called
+without them.
 
 * ``inverse-sigma`` — the paper: V_max(σ) = V_MAX/σ, V_MAX the max speed gossiped by the robot
   with σ = 1.
@@ -34,6 +35,17 @@ registered without it is called without it.
   A robot ahead in σ that comes toward it through the zone closes the one lane, whoever the
   predecessor is, and stops a robot already inside (robots committed from both ends at once); one
   waiting for such a robot stands aside out of its way (``agentd.priority.aside``).
+  With the robot config's ``priority.gate_release: predicted`` (off by default), a robot is also
+  let in once the one ahead, inside the zone and moving at ``RELEASE_SPEED`` or more, will reach
+  the conflict point at its observed speed before this one could at full speed: it need not wait
+  for the point to be passed. A car held at the stop line stops at the angle it came at and
+  starts again from rest; let in early it keeps rolling. Lab doorway, 3 cars, 25 trials at each
+  of seeds 1–5: mean flow 2.44 instead of 2.18 (m·s)⁻¹, 124 successes instead of 125 (seed 1
+  trial 9: the last car, let in sooner, finds the car ahead just parked across its path after
+  the gap, backs up, drops its path 30° off it as it drives on, and backs off for 14 s). Nor is
+  it the F1/10's default because of the mixed fleet: in the 1 m doorway, where the car steers
+  by the arcs and not a searched path, it went in at full speed behind the Jackal, met the wall
+  beside the door at 17° and backed and filled until the time limit (3 robots, trial 5).
 * ``by-zone-kind`` — the default: each zone by its kind (``ZONE_KIND_POLICY``). ``gated-headway``
   in a passage (a door, a corridor), where the flows queue for one gap and a robot let in early
   only blocks the way; ``inverse-sigma`` at a junction, where crossing flows slow down early and
@@ -54,18 +66,32 @@ from agentd.world.zones import JUNCTION, PASSAGE
 
 
 class SpeedPolicy(Protocol):
-    """``(conflict, fleet, me, headway_s, *, headway_from) -> cap`` (m/s): the speed cap of fleet
-    index ``me``; ``headway_s`` and ``headway_from`` as in the robot config's ``priority``."""
+    """``(conflict, fleet, me, headway_s, *, headway_from, gate_release) -> cap`` (m/s): the speed
+    cap of fleet index ``me``; ``headway_s``, ``headway_from`` and ``gate_release`` as in the robot
+    config's ``priority``."""
 
     def __call__(
-        self, conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *, headway_from: str = "now"
+        self,
+        conflict: Conflict,
+        fleet: Fleet,
+        me: int,
+        headway_s: float,
+        *,
+        headway_from: str = "now",
+        gate_release: str = "passed",
     ) -> float: ...
+
+
+#: The keyword options a policy may take (the robot config's ``priority`` keys of those names).
+POLICY_OPTIONS = ("headway_from", "gate_release")
 
 
 GATE_DECEL = 1.0  # m/s², gentle enough for every bundled robot kind
 GATE_MARGIN = 0.15  # m short of the zone edge
 GATE_MARGIN_ONCOMING = 1.0  # m: wait farther back for an oncoming robot, leaving it room to come out
 GATE_GAP = 1.0  # m between a follower and the robot ahead of it, beyond their half lengths
+#: ``gate_release`` "predicted": a predecessor inside the zone moving at least this fast (m/s) ...
+RELEASE_SPEED = 0.3
 FOLLOW_COS = math.cos(math.radians(45.0))
 QUEUE_GAP = 0.4  # m between queue slots beyond a body length
 QUEUE_DEPTH = 0.0  # m: the deepest queue slot (0: every waiting robot holds at the stop line)
@@ -74,20 +100,24 @@ SPEED_POLICIES: dict[str, SpeedPolicy] = {}
 
 
 def speed_policy(name: str) -> Callable[[Callable[..., float]], Callable[..., float]]:
-    """Register a policy under ``name``. One that does not take ``headway_from`` (the plain
-    ``(conflict, fleet, me, headway_s)`` form) is registered behind an adapter that drops it."""
+    """Register a policy under ``name``. One that does not take every keyword of
+    ``POLICY_OPTIONS`` (the plain ``(conflict, fleet, me, headway_s)`` form, say) is registered
+    behind an adapter that passes it only those it takes."""
 
     def register(fn: Callable[..., float]) -> Callable[..., float]:
         params = inspect.signature(fn).parameters
-        takes = "headway_from" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
-        if takes:
+        if any(p.kind is p.VAR_KEYWORD for p in params.values()):
+            takes = set(POLICY_OPTIONS)
+        else:
+            takes = {k for k in POLICY_OPTIONS if k in params}
+        if takes == set(POLICY_OPTIONS):
             SPEED_POLICIES[name] = fn
         else:
 
             def adapted(
-                conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *, headway_from: str = "now"
+                conflict: Conflict, fleet: Fleet, me: int, headway_s: float, **options: str
             ) -> float:
-                return fn(conflict, fleet, me, headway_s)
+                return fn(conflict, fleet, me, headway_s, **{k: v for k, v in options.items() if k in takes})
 
             SPEED_POLICIES[name] = adapted
         return fn
@@ -110,7 +140,13 @@ def get_speed_policy(name: str) -> SpeedPolicy:
 
 @speed_policy("inverse-sigma")
 def inverse_sigma(
-    conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *, headway_from: str = "now"
+    conflict: Conflict,
+    fleet: Fleet,
+    me: int,
+    headway_s: float,
+    *,
+    headway_from: str = "now",
+    gate_release: str = "passed",
 ) -> float:
     """V_MAX/σ (the paper)."""
     sigma = conflict.order.index(me) + 1
@@ -120,7 +156,13 @@ def inverse_sigma(
 
 @speed_policy("headway")
 def headway(
-    conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *, headway_from: str = "now"
+    conflict: Conflict,
+    fleet: Fleet,
+    me: int,
+    headway_s: float,
+    *,
+    headway_from: str = "now",
+    gate_release: str = "passed",
 ) -> float:
     """Time-headway reservation at the conflict point (see module docs)."""
     s = conflict.progress
@@ -147,7 +189,13 @@ def headway(
 
 @speed_policy("gated-headway")
 def gated_headway(
-    conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *, headway_from: str = "now"
+    conflict: Conflict,
+    fleet: Fleet,
+    me: int,
+    headway_s: float,
+    *,
+    headway_from: str = "now",
+    gate_release: str = "passed",
 ) -> float:
     """``headway``, and wait outside the zone until the predecessor has passed the conflict point."""
     cap = headway(conflict, fleet, me, headway_s, headway_from=headway_from)
@@ -161,7 +209,7 @@ def gated_headway(
     against = oncoming_ahead(conflict, fleet, me, float(fleet.heading[me]))
     if d <= 0.0:
         return 0.0 if against else cap  # already inside: committed, unless it would meet one head-on
-    if not against and _gate_open(conflict, fleet, pred, me):
+    if not against and _gate_open(conflict, fleet, pred, me, gate_release):
         return cap
     oncoming = against or math.cos(float(fleet.heading[pred]) - float(fleet.heading[me])) < -FOLLOW_COS
     margin = GATE_MARGIN_ONCOMING if oncoming else GATE_MARGIN
@@ -179,12 +227,15 @@ def _queue_slot(conflict: Conflict, fleet: Fleet, q: int) -> int:
     return waiting
 
 
-def _gate_open(conflict: Conflict, fleet: Fleet, pred: int, me: int) -> bool:
+def _gate_open(conflict: Conflict, fleet: Fleet, pred: int, me: int, release: str = "passed") -> bool:
     """May ``me`` enter the zone behind ``pred``? It depends on how their headings meet:
 
     * head-on (|Δθ| > 135°): not while ``pred`` is still in the conflict set (it would drive into us);
     * crossing: once ``pred`` has passed the conflict point;
-    * following (|Δθ| < 45°): once ``pred`` is a body length plus ``GATE_GAP`` closer to the point.
+    * following (|Δθ| < 45°): once ``pred`` is a body length plus ``GATE_GAP`` closer to the point;
+    * with ``release`` "predicted" (``priority.gate_release``), also once ``pred``, inside the zone
+      and moving at ``RELEASE_SPEED`` or more, will reach the point at its observed speed before
+      ``me`` could at its full speed (see the module docs).
     """
     s = conflict.progress
     cos_dth = math.cos(float(fleet.heading[pred]) - float(fleet.heading[me]))
@@ -192,6 +243,12 @@ def _gate_open(conflict: Conflict, fleet: Fleet, pred: int, me: int) -> bool:
         return False
     if s[pred] <= 0.0:
         return True
+    if release == "predicted" and conflict.distance is not None and conflict.distance[pred] <= 0.0:
+        v_pred = float(fleet.speed[pred])
+        if v_pred >= RELEASE_SPEED and float(s[pred]) / v_pred <= float(s[me]) / max(
+            float(fleet.max_speed[me]), 1e-3
+        ):
+            return True
     if cos_dth > FOLLOW_COS:
         gap = 0.5 * (float(fleet.length[pred]) + float(fleet.length[me])) + GATE_GAP
         return float(s[me] - s[pred]) >= gap
@@ -207,8 +264,14 @@ def zone_policy(name: str, kind: str) -> str:
 
 @speed_policy("by-zone-kind")
 def by_zone_kind(
-    conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *, headway_from: str = "now"
+    conflict: Conflict,
+    fleet: Fleet,
+    me: int,
+    headway_s: float,
+    *,
+    headway_from: str = "now",
+    gate_release: str = "passed",
 ) -> float:
     """The policy ``ZONE_KIND_POLICY`` names for this conflict's zone kind."""
     policy = SPEED_POLICIES[zone_policy("by-zone-kind", conflict.kind)]
-    return policy(conflict, fleet, me, headway_s, headway_from=headway_from)
+    return policy(conflict, fleet, me, headway_s, headway_from=headway_from, gate_release=gate_release)
