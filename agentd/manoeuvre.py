@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from agentd.core.geometry import sample_segments, to_body, wrap_angle
-from agentd.core.types import Command, Pose
+from agentd.core.types import Command, Pose, RobotState
 from agentd.planner.arcs import Body, rollout
 from agentd.planner.carpath import RES, CarPath, path_clear, plan_car_path
 from agentd.planner.carrot import closest_segment, point_along
@@ -72,7 +72,7 @@ class CarPathState:
     final: bool = False
 
 
-def _still_robots(obs: Observation, reach: float) -> list:
+def _still_robots(obs: Observation, reach: float) -> list[RobotState]:
     """The other robots standing still (slower than ``STILL``) within ``reach`` m."""
     own = obs.own.pose
     return [

@@ -32,6 +32,8 @@ from agentd.priority.speed import (
     inverse_sigma,
     speed_policy,
 )
+from agentd.sim.metrics import gap_crossing_times
+from agentd.sim.runner import RunSpec, run_trial
 
 
 def make(
@@ -357,3 +359,17 @@ def test_registered_policy_becomes_valid_in_config() -> None:
         assert seen == [{"gate_release": "predicted"}]
     finally:
         SPEED_POLICIES.pop(name, None)
+
+
+def test_gate_release_reaches_the_cars_through_their_config() -> None:
+    # the config key gets from the robot config through snupi_priority to the gate: lab doorway,
+    # seed 1, trial 5, the same cars crossing in the same order, the followers sooner (1.31 /
+    # 2.22 / 3.02 s with "passed", 1.31 / 2.03 / 2.74 s with "predicted")
+    times = {}
+    for release in ("passed", "predicted"):
+        spec = RunSpec("doorway-lab", 3, trials=25, seed=1, overrides=(f"priority.gate_release={release}",))
+        m, rec = run_trial(spec, 5, keep_record=True)
+        assert m["success"] == 1.0 and m["collisions"] == 0.0
+        times[release] = np.sort(gap_crossing_times(rec))
+    assert times["predicted"][0] == pytest.approx(times["passed"][0], abs=0.05)
+    assert times["predicted"][2] < times["passed"][2] - 0.2

@@ -40,12 +40,13 @@ without them.
   the conflict point at its observed speed before this one could at full speed: it need not wait
   for the point to be passed. A car held at the stop line stops at the angle it came at and
   starts again from rest; let in early it keeps rolling. Lab doorway, 3 cars, 25 trials at each
-  of seeds 1–5: mean flow 2.44 instead of 2.18 (m·s)⁻¹, 124 successes instead of 125 (seed 1
-  trial 9: the last car, let in sooner, finds the car ahead just parked across its path after
-  the gap, backs up, drops its path 30° off it as it drives on, and backs off for 14 s). Nor is
-  it the F1/10's default because of the mixed fleet: in the 1 m doorway, where the car steers
-  by the arcs and not a searched path, it went in at full speed behind the Jackal, met the wall
-  beside the door at 17° and backed and filled until the time limit (3 robots, trial 5).
+  of seeds 1–5: mean flow 2.44 instead of 2.18 (m·s)⁻¹, 124 successes instead of 125
+  (``benchmarks/results/eval-38f67a2/``). It is not the F1/10's default, for two failures. Lab
+  seed 1 trial 9: the last car, let in sooner, finds the car ahead just parked across its path
+  after the gap, backs up, drops its path 30° off it as it drives on, and backs off for 14 s.
+  Mixed fleet, 3 robots, trial 5: in the 1 m doorway, where the car steers by the arcs and not a
+  searched path, it went in at full speed behind the Jackal, met the wall beside the door at 17°
+  and backed and filled until the time limit.
 * ``by-zone-kind`` — the default: each zone by its kind (``ZONE_KIND_POLICY``). ``gated-headway``
   in a passage (a door, a corridor), where the flows queue for one gap and a robot let in early
   only blocks the way; ``inverse-sigma`` at a junction, where crossing flows slow down early and
