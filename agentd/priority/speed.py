@@ -140,15 +140,7 @@ def get_speed_policy(name: str) -> SpeedPolicy:
 
 
 @speed_policy("inverse-sigma")
-def inverse_sigma(
-    conflict: Conflict,
-    fleet: Fleet,
-    me: int,
-    headway_s: float,
-    *,
-    headway_from: str = "now",
-    gate_release: str = "passed",
-) -> float:
+def inverse_sigma(conflict: Conflict, fleet: Fleet, me: int, headway_s: float, **_options: str) -> float:
     """V_MAX/σ (the paper)."""
     sigma = conflict.order.index(me) + 1
     v_max = float(fleet.max_speed[conflict.order[0]])
@@ -157,13 +149,7 @@ def inverse_sigma(
 
 @speed_policy("headway")
 def headway(
-    conflict: Conflict,
-    fleet: Fleet,
-    me: int,
-    headway_s: float,
-    *,
-    headway_from: str = "now",
-    gate_release: str = "passed",
+    conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *, headway_from: str = "now", **_options: str
 ) -> float:
     """Time-headway reservation at the conflict point (see module docs)."""
     s = conflict.progress
@@ -264,15 +250,7 @@ def zone_policy(name: str, kind: str) -> str:
 
 
 @speed_policy("by-zone-kind")
-def by_zone_kind(
-    conflict: Conflict,
-    fleet: Fleet,
-    me: int,
-    headway_s: float,
-    *,
-    headway_from: str = "now",
-    gate_release: str = "passed",
-) -> float:
-    """The policy ``ZONE_KIND_POLICY`` names for this conflict's zone kind."""
+def by_zone_kind(conflict: Conflict, fleet: Fleet, me: int, headway_s: float, **options: str) -> float:
+    """The policy ``ZONE_KIND_POLICY`` names for this conflict's zone kind (given the options)."""
     policy = SPEED_POLICIES[zone_policy("by-zone-kind", conflict.kind)]
-    return policy(conflict, fleet, me, headway_s, headway_from=headway_from, gate_release=gate_release)
+    return policy(conflict, fleet, me, headway_s, **options)
