@@ -39,7 +39,7 @@ from agentd.priority.aside import (
 )
 from agentd.priority.conflict import EXIT_DIST, MAX_PREDICT_S, Fleet, Track, smooth
 from agentd.priority.sigma import Conflict, conflict_order
-from agentd.priority.speed import get_speed_policy, zone_policy
+from agentd.priority.speed import POLICY_OPTIONS, get_speed_policy, zone_policy
 
 if TYPE_CHECKING:
     from agentd.agent import Memory, Observation
@@ -174,6 +174,7 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     t_ref = obs.t - obs.dt
     fleet = Fleet.at(states, t_ref, accel=[tracks[st.robot_id].ax for st in states])
     policy = get_speed_policy(pcfg.speed_policy)
+    options = {k: getattr(pcfg, k) for k in POLICY_OPTIONS}  # the config's priority keys of those names
     tol = math.radians(pcfg.heading_tol_deg)
     caps: dict[str, float] = {}
     found: dict[str, tuple[object, Conflict]] = {}
@@ -205,14 +206,7 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
         views[z.name] = tuple(fleet.ids[i] for i in conflict.order)
         sigma[z.name] = conflict.order.index(0) + 1
         if len(conflict.order) >= 2:
-            caps[z.name] = policy(
-                conflict,
-                fleet,
-                0,
-                pcfg.headway_s,
-                headway_from=pcfg.headway_from,
-                gate_release=pcfg.gate_release,
-            )
+            caps[z.name] = policy(conflict, fleet, 0, pcfg.headway_s, **options)
     hold, rejoin, slow_until = None, None, -math.inf
     if memory.plan is not None and not memory.arrived:
         hold = _stand_aside(obs, memory, prev.hold, fleet, found, pcfg.speed_policy, reach)

@@ -184,7 +184,8 @@ def gated_headway(
     headway_from: str = "now",
     gate_release: str = "passed",
 ) -> float:
-    """``headway``, and wait outside the zone until the predecessor has passed the conflict point."""
+    """``headway``, and wait outside the zone until the predecessor lets this robot in
+    (:func:`_gate_open`; see the module docs)."""
     cap = headway(conflict, fleet, me, headway_s, headway_from=headway_from)
     q = conflict.order.index(me)
     if q == 0 or conflict.distance is None:
