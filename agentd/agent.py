@@ -217,11 +217,13 @@ def _robot_points(
     moving: bool | None = None,
     grow: bool = True,
     unpredicted: frozenset[str] = frozenset(),
+    lead: frozenset[str] = frozenset(),
 ) -> tuple[np.ndarray, np.ndarray]:
     """The other robots' outline points (map frame) within about ``reach`` metres: (now, predicted
     along their observed velocity), grown by the robot margin (unless not ``grow``); with
     ``moving`` only the robots faster (True) or slower (False) than ``manoeuvre.STILL``. The robots
-    ``unpredicted`` (ids) count where they are now only, not where their velocity would take them."""
+    ``unpredicted`` (ids) count where they are now only, not where their velocity would take them;
+    the robots ``lead`` (ids) count where they would stop braking now (:func:`_at_its_stop`)."""
     own = obs.own.pose
     spacing = obs.spec.config.planner.point_spacing
     horizon = obs.spec.config.planner.prediction_horizon
@@ -235,6 +237,8 @@ def _robot_points(
     if not near:
         return np.zeros((0, 2)), np.zeros((0, 2))
     near = [_brought_forward(o, obs.t - o.stamp - obs.dt) for o in near]
+    if lead:
+        near = [_at_its_stop(o) if o.robot_id in lead else o for o in near]
     grown = obs.spec.config.planner.robot_margin if grow else 0.0
     if not unpredicted:
         return robots_points(near, spacing, horizon, inflate=grown)
@@ -248,6 +252,45 @@ def _robot_points(
 def _in_body(points: np.ndarray, pose: Pose) -> np.ndarray:
     """Map-frame points (K, 2) in the body frame of ``pose`` (m)."""
     return to_body(points, pose.x, pose.y, pose.theta) if len(points) else np.zeros((0, 2))
+
+
+#: The hardest braking (m/s²) a car assumes of a robot it follows: the hardest of the bundled kinds
+#: (the F1/10's 6 m/s²; the Jackal brakes at 4, the Spot at 1). A fleet with a kind that brakes
+#: harder must raise it.
+LEAD_DECEL = 6.0
+
+
+def _leading(obs: Observation, first: frozenset[str]) -> frozenset[str]:
+    """The robots ahead of this one in σ (ids in ``first``) that are in front of it (along its
+    heading) and drive away from it (their velocity has a component along the line from it to
+    them): the robots it follows through a zone rather than meets."""
+    own = obs.own.pose
+    c, sn = math.cos(own.theta), math.sin(own.theta)
+    out = set()
+    for o in obs.others:
+        if o.robot_id not in first or o.stale or not (o.pose.is_finite() and o.twist.is_finite()):
+            continue
+        rx, ry = o.pose.x - own.x, o.pose.y - own.y
+        vel = o.world_velocity()
+        if rx * c + ry * sn > 0.0 and rx * vel[0] + ry * vel[1] > 0.0:
+            out.add(o.robot_id)
+    return frozenset(out)
+
+
+def _at_its_stop(other: RobotState) -> RobotState:
+    """``other`` moved along its velocity by its stopping distance at ``LEAD_DECEL``: where it would
+    come to rest at the soonest if it braked now. A car that keeps its own stopping distance from
+    there (it brakes at 6 m/s² too) stays behind where the robot ahead is, with its margins, even if
+    that robot brakes as hard as any robot can; held off where the robot ahead is now, as from a
+    wall, it stops before the gap the robot ahead is driving through (doorway-lab seed 1, trial 5:
+    the second car stood 0.8 m before the gap for 0.1 s while the first drove through it)."""
+    vel = other.world_velocity()
+    speed = math.hypot(vel[0], vel[1])
+    if speed < 1e-6:
+        return other
+    d = speed / (2.0 * LEAD_DECEL)  # = speed² / (2 a) / speed, the factor on the velocity
+    p = other.pose
+    return replace(other, pose=Pose(p.x + vel[0] * d, p.y + vel[1] * d, p.theta))
 
 
 def _brought_forward(other: RobotState, extra: float) -> RobotState:
@@ -374,8 +417,14 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         # the robots after it in σ: their caps hold them back for it, so they count where they are,
         # not where they head (doorway-lab seed 1, trial 3: the first car stopped for the predicted
         # paths of the two cars behind it, about to brake for their stop lines, and lost its turn)
-        _, later = turns_around(memory.priority, own.robot_id)
-        moving, moving_ahead = _robot_points(obs, reach, moving=True, unpredicted=later)
+        # and a car counts the robots ahead of it in σ that it follows where they would stop, not
+        # where they are or head (:func:`_at_its_stop`). Not the Spot lining up with a door: with
+        # it, the mixed doorway 6 lost trial 0 (the Spot touched the wall beside the door)
+        first, later = turns_around(memory.priority, own.robot_id)
+        leading = frozenset() if spec.can_turn_in_place else _leading(obs, first)
+        moving, moving_ahead = _robot_points(
+            obs, reach, moving=True, unpredicted=later | leading, lead=leading
+        )
         pts = (_in_body(p, own.pose) for p in (still, moving, moving_ahead))
         step = manoeuvre.follow(obs, memory, cap, *pts)
         if step is not None:

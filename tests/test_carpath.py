@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
-from agentd import manoeuvre
+from agentd import agent, manoeuvre
 from agentd.agent import Memory, Observation, RobotSpec, decide
 from agentd.core.config import PlannerConfig, load_robot_config
 from agentd.core.types import Footprint, Pose, RobotState, Twist
@@ -259,3 +259,44 @@ def test_lab_cars_reach_the_gap_without_backing_up(trial: int) -> None:
     for i in range(len(rec.robot_ids)):
         before = t < crossed[i]
         assert not np.any(forward[before, i] < -1e-4), rec.robot_ids[i]
+
+
+def _lab_car(rid: str, x: float, y: float, th: float, v: float, stamp: float = 0.0) -> RobotState:
+    return RobotState(rid, Pose(x, y, th), Twist(v, 0.0, 0.0), CAR, 1.5, stamp=stamp)
+
+
+def test_a_car_follows_only_robots_ahead_of_it_in_sigma_that_drive_away_from_it() -> None:
+    spec = RobotSpec("r0", load_robot_config("f110"))
+    w = _world("doorway-lab")
+    own = _lab_car("r0", -1.6, 0.0, 0.0, 1.5)
+    others = (
+        _lab_car("away", -0.9, 0.1, -0.3, 1.5),  # in front, driving on across its bow: followed
+        _lab_car("still", -0.9, -0.4, 0.0, 0.0),  # in front, standing
+        _lab_car("toward", -0.5, 0.3, math.pi, 1.0),  # in front, coming toward it
+        _lab_car("behind", -2.3, 0.0, 0.0, 1.0),  # driving the same way, but behind it
+        _lab_car("later", -0.9, 0.5, 0.0, 1.5),  # in front and driving away, but after it in σ
+    )
+    obs = Observation(0.0, own, others, (1.2, 0.0), spec, w, 0.025)
+    first = frozenset({"away", "still", "toward", "behind"})
+    assert agent._leading(obs, first) == {"away"}
+    # where it would stop braking at LEAD_DECEL: v²/(2a) = 1.5² / 12 = 0.1875 m on along its velocity
+    at = agent._at_its_stop(others[0])
+    d = 1.5**2 / (2 * agent.LEAD_DECEL)
+    assert (at.pose.x, at.pose.y) == pytest.approx((-0.9 + d * math.cos(-0.3), 0.1 + d * math.sin(-0.3)))
+    assert at.pose.theta == others[0].pose.theta and at.twist == others[0].twist
+    assert agent._at_its_stop(others[1]) is others[1]  # a robot standing is where it stops
+
+
+def test_a_car_follows_the_car_ahead_through_the_gap_without_stopping() -> None:
+    # lab doorway, seed 1, trial 5: the second car stood 0.8 m before the gap at 1.35 s while the
+    # first drove through it, because it kept off where the first car was, as from a wall (and
+    # off where it would be 0.3 and 0.6 s on, in the gap). Keeping off where the first car would
+    # stop, it rolls on behind it. Its speed is at least 0.3 m/s from 0.5 s until it has crossed
+    m, rec = run_trial(RunSpec("doorway-lab", 3, trials=25, seed=1), 5, keep_record=True)
+    assert m["success"] == 1.0 and m["collisions"] == 0.0
+    crossed = gap_crossing_times(rec)
+    second = int(np.argsort(crossed)[1])
+    t = np.arange(rec.speeds.shape[0]) * rec.dt
+    rolling = (t >= 0.5) & (t <= crossed[second])
+    assert float(np.min(rec.speeds[rolling, second])) > 0.3
+    assert np.sort(crossed)[1] - np.sort(crossed)[0] < 0.8  # it crossed 2.20 − 1.31 = 0.89 s behind

@@ -255,11 +255,51 @@ def test_gate_release_predicted_lets_a_follower_go_once_the_one_ahead_will_pass_
 
 
 def test_gate_release_config() -> None:
-    # "predicted" is not on by default, not even for the F1/10 (see the module docs)
-    for kind in ("f110", "f110-vesc", "jackal", "spot"):
+    # "predicted" is the F1/10's (on a searched path, see below); the Jackal and the Spot wait
+    # for the point to be passed, as does a config that does not say
+    for kind in ("f110", "f110-vesc"):
+        assert load_robot_config(kind).priority.gate_release == "predicted"
+    for kind in ("jackal", "spot"):
         assert load_robot_config(kind).priority.gate_release == "passed"
+    assert PriorityConfig().gate_release == "passed"
     with pytest.raises(ValidationError):
         PriorityConfig(gate_release="early")
+
+
+def test_a_car_is_let_in_early_only_along_a_searched_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    # the mixed doorway 3, trial 5, with the F1/10 on "predicted" everywhere: in the 1 m door the
+    # car steered by the arcs, went in at full speed behind the Jackal and wedged at the wall
+    # beside the door. Without a searched path, "predicted" is "passed"
+    from agentd.agent import Memory, Observation, RobotSpec, decide
+    from agentd.core.types import Pose, RobotState, Twist
+    from agentd.priority import policy as prio
+    from agentd.sim.runner import _world
+
+    got: list[str] = []
+    real = prio.get_speed_policy
+
+    def spy(name: str):
+        fn = real(name)
+
+        def recorded(conflict, fleet, me, headway_s, **options):
+            got.append(options["gate_release"])
+            return fn(conflict, fleet, me, headway_s, **options)
+
+        return recorded
+
+    monkeypatch.setattr(prio, "get_speed_policy", spy)
+    spec = RobotSpec("r0", load_robot_config("f110"))
+    own = RobotState("r0", Pose(-1.6, 0.0, 0.0), Twist(), spec.footprint, spec.limits.max_speed, stamp=0.0)
+    other = RobotState("r1", Pose(-1.3, 0.9, -0.6), Twist(), spec.footprint, spec.limits.max_speed, stamp=0.0)
+    obs = Observation(0.0, own, (other,), (1.2, 0.0), spec, _world("doorway-lab"), 0.025)
+    _, mem = decide(obs, Memory())  # searches its path to the goal, through the gap
+    assert mem.car.path is not None
+    got.clear()
+    prio.snupi_priority(obs, mem)
+    assert got == ["predicted"]
+    got.clear()
+    prio.snupi_priority(obs, replace(mem, car=replace(mem.car, path=None)))
+    assert got == ["passed"]
 
 
 # --------------------------------------------------------------------------- by-zone-kind

@@ -207,7 +207,8 @@ class PriorityConfig(_Strict):
         description="when gated-headway lets a robot into a passage behind the robot ahead: "
         "'passed' (once that one has passed the conflict point, or is a body length plus 1 m "
         "ahead going the same way) or 'predicted' (also once that one, inside the zone and moving, "
-        "will reach the point before this robot could)",
+        "will reach the point before this robot could; only while this robot follows a searched "
+        "path, as a car at a tight gap does)",
     )
     detect_dist: float = Field(3.0, gt=0, le=50, description="join a conflict this close to its zone (m)")
     heading_tol_deg: float = Field(75.0, gt=0, le=180, description="'heading toward the zone' tolerance")

@@ -175,6 +175,8 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     fleet = Fleet.at(states, t_ref, accel=[tracks[st.robot_id].ax for st in states])
     policy = get_speed_policy(pcfg.speed_policy)
     options = {k: getattr(pcfg, k) for k in POLICY_OPTIONS}  # the config's priority keys of those names
+    if memory.car.path is None:  # let in early only along a searched path (see agentd.priority.speed)
+        options["gate_release"] = "passed"
     tol = math.radians(pcfg.heading_tol_deg)
     caps: dict[str, float] = {}
     found: dict[str, tuple[object, Conflict]] = {}

@@ -35,18 +35,18 @@ without them.
   A robot ahead in σ that comes toward it through the zone closes the one lane, whoever the
   predecessor is, and stops a robot already inside (robots committed from both ends at once); one
   waiting for such a robot stands aside out of its way (``agentd.priority.aside``).
-  With the robot config's ``priority.gate_release: predicted`` (off by default), a robot is also
+  With the robot config's ``priority.gate_release: predicted`` (the F1/10's), a robot is also
   let in once the one ahead, inside the zone and moving at ``RELEASE_SPEED`` or more, will reach
   the conflict point at its observed speed before this one could at full speed: it need not wait
   for the point to be passed. A car held at the stop line stops at the angle it came at and
-  starts again from rest; let in early it keeps rolling. Lab doorway, 3 cars, 25 trials at each
-  of seeds 1–5: mean flow 2.44 instead of 2.18 (m·s)⁻¹, 124 successes instead of 125
-  (``benchmarks/results/eval-38f67a2/``). It is not the F1/10's default, for two failures. Lab
-  seed 1 trial 9: the last car, let in sooner, finds the car ahead just parked across its path
-  after the gap, backs up, drops its path 30° off it as it drives on, and backs off for 14 s.
-  Mixed fleet, 3 robots, trial 5: in the 1 m doorway, where the car steers by the arcs and not a
-  searched path, it went in at full speed behind the Jackal, met the wall beside the door at 17°
-  and backed and filled until the time limit.
+  starts again from rest; let in early it keeps rolling. ``snupi_priority`` passes "predicted"
+  only while the robot follows a searched path (a car near a tight gap); on the arcs it is
+  "passed". Mixed fleet, 3 robots, trial 5, with "predicted" on the arcs too: in the 1 m doorway
+  the car went in at full speed behind the Jackal, met the wall beside the door at 17° and backed
+  and filled until the time limit. Behind a car it follows, a car keeps off where that car would
+  stop (``agentd.agent``), so it can roll up behind it through the gap. Lab doorway, 3 cars, 25
+  trials at each of seeds 1–5: mean flow 2.82 (m·s)⁻¹ with both, 2.44 with "predicted" alone,
+  2.18 with neither (``benchmarks/results/eval-FLOWCOMMIT/``).
 * ``by-zone-kind`` — the default: each zone by its kind (``ZONE_KIND_POLICY``). ``gated-headway``
   in a passage (a door, a corridor), where the flows queue for one gap and a robot let in early
   only blocks the way; ``inverse-sigma`` at a junction, where crossing flows slow down early and

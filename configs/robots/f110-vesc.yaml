@@ -20,6 +20,7 @@ planner:
   keep_path_margin: 0.0     # m; a searched path is dropped only for a robot stopped within obstacle_margin of it
 priority:
   headway_from: pass        # the headway behind the car ahead runs from when it passed the gap
+  gate_release: predicted   # let in once the car ahead will be through first (on a searched path)
 localization: {source: odometry}   # pose = integrated VESC odometry, starting at (0, 0, 0) on open
 driver:
   name: f110
