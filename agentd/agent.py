@@ -281,9 +281,10 @@ def _at_its_stop(other: RobotState) -> RobotState:
     """``other`` moved along its velocity by its stopping distance at ``LEAD_DECEL``: where it would
     come to rest at the soonest if it braked now. A car that keeps its own stopping distance from
     there (it brakes at 6 m/s² too) stays behind where the robot ahead is, with its margins, even if
-    that robot brakes as hard as any robot can; held off where the robot ahead is now, as from a
-    wall, it stops before the gap the robot ahead is driving through (doorway-lab seed 1, trial 5:
-    the second car stood 0.8 m before the gap for 0.1 s while the first drove through it)."""
+    that robot brakes as hard as any bundled kind can; held off where the robot ahead is now, as
+    from a wall, it stops before the gap the robot ahead is driving through (doorway-lab seed 1,
+    trial 5: the second car braked from 1.1 m/s to a stop 0.8 m before the gap at 1.35 s, while
+    the first drove through it)."""
     vel = other.world_velocity()
     speed = math.hypot(vel[0], vel[1])
     if speed < 1e-6:

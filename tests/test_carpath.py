@@ -288,10 +288,12 @@ def test_a_car_follows_only_robots_ahead_of_it_in_sigma_that_drive_away_from_it(
 
 
 def test_a_car_follows_the_car_ahead_through_the_gap_without_stopping() -> None:
-    # lab doorway, seed 1, trial 5: the second car stood 0.8 m before the gap at 1.35 s while the
-    # first drove through it, because it kept off where the first car was, as from a wall (and
-    # off where it would be 0.3 and 0.6 s on, in the gap). Keeping off where the first car would
-    # stop, it rolls on behind it. Its speed is at least 0.3 m/s from 0.5 s until it has crossed
+    # lab doorway, seed 1, trial 5: let in early (gate_release "predicted"), the second car still
+    # stood 0.8 m before the gap at 1.35 s while the first drove through it, because it kept off
+    # where the first car was, as from a wall (and off where it would be 0.3 and 0.6 s on, in
+    # the gap); at 38f67a2 ("passed") it slowed to 0.12 m/s at its stop line. Keeping off where
+    # the first car would stop, it rolls on behind it: at 0.3 m/s or more from 0.5 s until it
+    # has crossed
     m, rec = run_trial(RunSpec("doorway-lab", 3, trials=25, seed=1), 5, keep_record=True)
     assert m["success"] == 1.0 and m["collisions"] == 0.0
     crossed = gap_crossing_times(rec)
@@ -299,4 +301,4 @@ def test_a_car_follows_the_car_ahead_through_the_gap_without_stopping() -> None:
     t = np.arange(rec.speeds.shape[0]) * rec.dt
     rolling = (t >= 0.5) & (t <= crossed[second])
     assert float(np.min(rec.speeds[rolling, second])) > 0.3
-    assert np.sort(crossed)[1] - np.sort(crossed)[0] < 0.8  # it crossed 2.20 − 1.31 = 0.89 s behind
+    assert np.sort(crossed)[1] - np.sort(crossed)[0] < 0.8  # 1.96 − 1.31 s; 2.22 − 1.31 s at 38f67a2

@@ -46,7 +46,7 @@ without them.
   and filled until the time limit. Behind a car it follows, a car keeps off where that car would
   stop (``agentd.agent``), so it can roll up behind it through the gap. Lab doorway, 3 cars, 25
   trials at each of seeds 1–5: mean flow 2.82 (m·s)⁻¹ with both, 2.44 with "predicted" alone,
-  2.18 with neither (``benchmarks/results/eval-FLOWCOMMIT/``).
+  2.18 with neither (``benchmarks/results/eval-651b432/``).
 * ``by-zone-kind`` — the default: each zone by its kind (``ZONE_KIND_POLICY``). ``gated-headway``
   in a passage (a door, a corridor), where the flows queue for one gap and a robot let in early
   only blocks the way; ``inverse-sigma`` at a junction, where crossing flows slow down early and
