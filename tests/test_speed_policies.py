@@ -11,6 +11,7 @@ re-implemented here from the formula.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -19,7 +20,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
+from agentd.agent import Memory, Observation, RobotSpec, decide
 from agentd.core.config import ConfigError, PriorityConfig, load_robot_config
+from agentd.core.types import Pose, RobotState, Twist
+from agentd.priority import policy as prio
 from agentd.priority.conflict import Fleet
 from agentd.priority.sigma import Conflict
 from agentd.priority.speed import (
@@ -33,7 +37,7 @@ from agentd.priority.speed import (
     speed_policy,
 )
 from agentd.sim.metrics import gap_crossing_times
-from agentd.sim.runner import RunSpec, run_trial
+from agentd.sim.runner import RunSpec, _world, run_trial
 
 
 def make(
@@ -270,18 +274,13 @@ def test_a_car_is_let_in_early_only_along_a_searched_path(monkeypatch: pytest.Mo
     # the mixed doorway 3, trial 5, with the F1/10 on "predicted" everywhere: in the 1 m door the
     # car steered by the arcs, went in at full speed behind the Jackal and wedged at the wall
     # beside the door. Without a searched path, "predicted" is "passed"
-    from agentd.agent import Memory, Observation, RobotSpec, decide
-    from agentd.core.types import Pose, RobotState, Twist
-    from agentd.priority import policy as prio
-    from agentd.sim.runner import _world
-
     got: list[str] = []
     real = prio.get_speed_policy
 
-    def spy(name: str):
+    def spy(name: str) -> Callable[..., float]:
         fn = real(name)
 
-        def recorded(conflict, fleet, me, headway_s, **options):
+        def recorded(conflict: Conflict, fleet: Fleet, me: int, headway_s: float, **options: str) -> float:
             got.append(options["gate_release"])
             return fn(conflict, fleet, me, headway_s, **options)
 
