@@ -223,7 +223,7 @@ def _robot_points(
     along their observed velocity), grown by the robot margin (unless not ``grow``); with
     ``moving`` only the robots faster (True) or slower (False) than ``manoeuvre.STILL``. The robots
     ``unpredicted`` (ids) count where they are now only, not where their velocity would take them;
-    the robots ``lead`` (ids) count where they would stop braking now (:func:`_at_its_stop`)."""
+    the robots ``lead`` (ids) count only where they would stop braking now (:func:`_at_its_stop`)."""
     own = obs.own.pose
     spacing = obs.spec.config.planner.point_spacing
     horizon = obs.spec.config.planner.prediction_horizon
@@ -239,6 +239,7 @@ def _robot_points(
     near = [_brought_forward(o, obs.t - o.stamp - obs.dt) for o in near]
     if lead:
         near = [_at_its_stop(o) if o.robot_id in lead else o for o in near]
+        unpredicted = unpredicted | lead
     grown = obs.spec.config.planner.robot_margin if grow else 0.0
     if not unpredicted:
         return robots_points(near, spacing, horizon, inflate=grown)
@@ -423,9 +424,7 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         # it, the mixed doorway 6 lost trial 0 (the Spot touched the wall beside the door)
         first, later = turns_around(memory.priority, own.robot_id)
         leading = frozenset() if spec.can_turn_in_place else _leading(obs, first)
-        moving, moving_ahead = _robot_points(
-            obs, reach, moving=True, unpredicted=later | leading, lead=leading
-        )
+        moving, moving_ahead = _robot_points(obs, reach, moving=True, unpredicted=later, lead=leading)
         pts = (_in_body(p, own.pose) for p in (still, moving, moving_ahead))
         step = manoeuvre.follow(obs, memory, cap, *pts)
         if step is not None:
