@@ -223,7 +223,8 @@ def _robot_points(
     along their observed velocity), grown by the robot margin (unless not ``grow``); with
     ``moving`` only the robots faster (True) or slower (False) than ``manoeuvre.STILL``. The robots
     ``unpredicted`` (ids) count where they are now only, not where their velocity would take them;
-    the robots ``lead`` (ids) count only where they would stop braking now (:func:`_at_its_stop`)."""
+    the robots ``lead`` (ids) count only where they would stop braking now at ``planner.lead_decel``
+    (:func:`_at_its_stop`)."""
     own = obs.own.pose
     spacing = obs.spec.config.planner.point_spacing
     horizon = obs.spec.config.planner.prediction_horizon
@@ -238,7 +239,8 @@ def _robot_points(
         return np.zeros((0, 2)), np.zeros((0, 2))
     near = [_brought_forward(o, obs.t - o.stamp - obs.dt) for o in near]
     if lead:
-        near = [_at_its_stop(o) if o.robot_id in lead else o for o in near]
+        decel = obs.spec.config.planner.lead_decel
+        near = [_at_its_stop(o, decel) if o.robot_id in lead else o for o in near]
         unpredicted = unpredicted | lead
     grown = obs.spec.config.planner.robot_margin if grow else 0.0
     if not unpredicted:
@@ -253,12 +255,6 @@ def _robot_points(
 def _in_body(points: np.ndarray, pose: Pose) -> np.ndarray:
     """Map-frame points (K, 2) in the body frame of ``pose`` (m)."""
     return to_body(points, pose.x, pose.y, pose.theta) if len(points) else np.zeros((0, 2))
-
-
-#: The hardest braking (m/s²) a car assumes of a robot it follows: the hardest of the bundled kinds
-#: (the F1/10's 6 m/s²; the Jackal brakes at 4, the Spot at 1). A fleet with a kind that brakes
-#: harder must raise it.
-LEAD_DECEL = 6.0
 
 
 def _leading(obs: Observation, first: frozenset[str]) -> frozenset[str]:
@@ -278,19 +274,20 @@ def _leading(obs: Observation, first: frozenset[str]) -> frozenset[str]:
     return frozenset(out)
 
 
-def _at_its_stop(other: RobotState) -> RobotState:
-    """``other`` moved along its velocity by its stopping distance at ``LEAD_DECEL``: where it would
+def _at_its_stop(other: RobotState, decel: float) -> RobotState:
+    """``other`` moved along its velocity by its stopping distance at ``decel`` (m/s²; the robot
+    config's ``planner.lead_decel``, the hardest braking of any kind in the fleet): where it would
     come to rest at the soonest if it braked now. A car that keeps its own stopping distance from
-    there (it brakes at 6 m/s² too) stays behind where the robot ahead is, with its margins, even if
-    that robot brakes as hard as any bundled kind can; held off where the robot ahead is now, as
-    from a wall, it stops before the gap the robot ahead is driving through (doorway-lab seed 1,
-    trial 5: the second car braked from 1.1 m/s to a stop 0.8 m before the gap at 1.35 s, while
-    the first drove through it)."""
+    there stays behind where the robot ahead is, with its margins, even if that robot brakes as
+    hard as it can (the bundled kinds: the F1/10 at 6 m/s², the Jackal at 4, the Spot at 1). Held
+    off where the robot ahead is now, as from a wall, it stops before the gap the robot ahead is
+    driving through (doorway-lab seed 1, trial 5: the second car braked from 1.1 m/s to a stop
+    0.8 m before the gap at 1.35 s, while the first drove through it)."""
     vel = other.world_velocity()
     speed = math.hypot(vel[0], vel[1])
     if speed < 1e-6:
         return other
-    d = speed / (2.0 * LEAD_DECEL)  # = speed² / (2 a) / speed, the factor on the velocity
+    d = speed / (2.0 * decel)  # = speed² / (2 a) / speed, the factor on the velocity
     p = other.pose
     return replace(other, pose=Pose(p.x + vel[0] * d, p.y + vel[1] * d, p.theta))
 

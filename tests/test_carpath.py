@@ -279,12 +279,33 @@ def test_a_car_follows_only_robots_ahead_of_it_in_sigma_that_drive_away_from_it(
     obs = Observation(0.0, own, others, (1.2, 0.0), spec, w, 0.025)
     first = frozenset({"away", "still", "toward", "behind"})
     assert agent._leading(obs, first) == {"away"}
-    # where it would stop braking at LEAD_DECEL: v²/(2a) = 1.5² / 12 = 0.1875 m on along its velocity
-    at = agent._at_its_stop(others[0])
-    d = 1.5**2 / (2 * agent.LEAD_DECEL)
+    # where it would stop braking at planner.lead_decel (6 m/s²): v²/(2a) = 1.5² / 12 = 0.1875 m on
+    # along its velocity
+    assert spec.config.planner.lead_decel == 6.0
+    at = agent._at_its_stop(others[0], 6.0)
+    d = 1.5**2 / (2 * 6.0)
     assert (at.pose.x, at.pose.y) == pytest.approx((-0.9 + d * math.cos(-0.3), 0.1 + d * math.sin(-0.3)))
     assert at.pose.theta == others[0].pose.theta and at.twist == others[0].twist
-    assert agent._at_its_stop(others[1]) is others[1]  # a robot standing is where it stops
+    assert agent._at_its_stop(others[1], 6.0) is others[1]  # a robot standing is where it stops
+
+
+def test_a_car_keeps_off_where_the_robot_it_follows_would_stop_at_the_configured_braking() -> None:
+    # planner.lead_decel is what a car assumes of the robot it follows: at half the braking, the
+    # robot ahead would stop twice as far on, and the car keeps off a point twice as far ahead
+    w = _world("doorway-lab")
+    own = _lab_car("r0", -1.6, 0.0, 0.0, 1.5)
+    lead = _lab_car("away", -0.9, 0.0, 0.0, 1.5)
+    xs = {}
+    for decel in (6.0, 3.0):
+        cfg = load_robot_config("f110", [f"planner.lead_decel={decel}"])
+        obs = Observation(0.0, own, (lead,), (1.2, 0.0), RobotSpec("r0", cfg), w, 0.025)
+        now, ahead = agent._robot_points(obs, 3.0, moving=True, grow=False, lead=frozenset({"away"}))
+        assert len(ahead) == 0  # counted where it would stop only, not also where it heads
+        xs[decel] = float(now[:, 0].max()) - (-0.9 + 0.5 * CAR.length)  # the front's shift (m)
+    assert xs[6.0] == pytest.approx(1.5**2 / 12, abs=0.02)
+    assert xs[3.0] == pytest.approx(1.5**2 / 6, abs=0.02)
+    with pytest.raises(ValidationError):
+        PlannerConfig(lead_decel=0.0)
 
 
 def test_a_car_follows_the_car_ahead_through_the_gap_without_stopping() -> None:

@@ -185,6 +185,16 @@ class PlannerConfig(_Strict):
         "hysteresis band (a car that drops its path at speed often needs to back up to find "
         "another); unset: robot_margin",
     )
+    lead_decel: float = Field(
+        6.0,
+        gt=0,
+        le=50,
+        description="the hardest braking (m/s²) a car assumes of a robot ahead of it in σ that it "
+        "follows through a tight gap: it keeps off where that robot would stop braking this hard, "
+        "not where it is. Never less than the hardest braking of any kind in the fleet (the "
+        "bundled kinds: F1/10 6, Jackal 4, Spot 1). Only cars (robots that cannot turn in place) "
+        "follow this way; the others ignore it",
+    )
     point_spacing: float = Field(0.1, gt=0.005, le=0.5, description="wall/robot sampling spacing (m)")
     weights: CriticWeights = CriticWeights()
 
