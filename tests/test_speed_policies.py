@@ -223,6 +223,67 @@ def test_headway_from_config() -> None:
         PriorityConfig(headway_from="later")
 
 
+# --------------------------------------------------------------------------- approach_gain
+
+
+def test_approach_gain_caps_by_the_shortfall_from_arriving_at_full_speed() -> None:
+    # r0 1.0 m out at 1 m/s: t_1 = 1.0 s; h = 0.3 + 0.5 = 0.8 s, so r1 (1.2 m out) is due at 1.8 s.
+    # At full speed it would be there at 1.2 s: it is 1·1.8 − 1.2 = 0.6 m too close
+    conflict, fleet = make([0, 1], s=[1.0, 1.2], vmax=[1.0, 1.0])
+    assert headway(conflict, fleet, 1, 0.3) == pytest.approx(1.2 / 1.8)  # constant speed
+    assert headway(conflict, fleet, 1, 0.3, approach_gain=0.0) == pytest.approx(1.2 / 1.8)
+    assert headway(conflict, fleet, 1, 0.3, approach_gain=0.5) == pytest.approx(1.0 - 0.5 * 0.6)
+    assert headway(conflict, fleet, 1, 0.3, approach_gain=2.0) == 0.0  # never below 0
+    # the first robot, and one far enough back to arrive on time at full speed, are not capped
+    assert headway(conflict, fleet, 0, 0.3, approach_gain=2.0) == math.inf
+    conflict, fleet = make([0, 1], s=[1.0, 2.5], vmax=[1.0, 1.0])
+    assert headway(conflict, fleet, 1, 0.3, approach_gain=2.0) == math.inf
+    # it reaches gated-headway and by-zone-kind in a passage (r1 inside the zone: no gate);
+    # inverse-sigma ignores it
+    conflict, fleet = make([0, 1], s=[1.0, 1.2], vmax=[1.0, 1.0])
+    conflict = replace(conflict, distance=np.array([0.0, 0.0]), kind="passage")
+    for policy in (gated_headway, by_zone_kind):
+        assert policy(conflict, fleet, 1, 0.3, approach_gain=0.5) == pytest.approx(0.7)
+    assert inverse_sigma(conflict, fleet, 1, 0.3, approach_gain=0.5) == inverse_sigma(conflict, fleet, 1, 0.3)
+
+
+def _arrival(approach_gain: float) -> tuple[float, float, float]:
+    """A 1-D run: r0 drives at its full 1 m/s from 1.0 m out; r1 starts at rest 1.2 m out, obeys
+    the headway cap (headway_s 0.3, h = 0.8 s, headway_from "pass") and accelerates at up to
+    4 m/s². Returns r1's arrival time, its scheduled time and its speed when it reaches the point."""
+    dt, accel = 0.005, 4.0
+    s0, s1, v1, t = 1.0, 1.2, 0.0, 0.0
+    due = 1.0 + 0.8
+    while s1 > 0.0 and t < 10.0:
+        conflict, fleet = make([0, 1], s=[s0, s1], vmax=[1.0, 1.0])
+        cap = headway(conflict, fleet, 1, 0.3, headway_from="pass", approach_gain=approach_gain)
+        cap = min(cap, 1.0)
+        v1 = min(cap, v1 + accel * dt)
+        s0, s1, t = s0 - dt, s1 - v1 * dt, t + dt
+    return t, due, v1
+
+
+def test_approach_gain_arrives_on_time_at_full_speed_where_constant_speed_crawls() -> None:
+    t_const, due, v_const = _arrival(0.0)
+    t_gain, _, v_gain = _arrival(4.0)
+    # neither reaches the point before its time (one step of slack for the integration), and both
+    # reach it
+    assert due - 0.01 <= t_const < 10.0 and due - 0.01 <= t_gain < 10.0
+    # the constant-speed law arrives at about s/t = 1.2/1.8 of full speed; the gain at full speed,
+    # and no later than 0.1 s after its time
+    assert v_const < 0.75
+    assert v_gain > 0.95
+    assert t_gain <= due + 0.1
+
+
+def test_approach_gain_config() -> None:
+    assert load_robot_config("f110").priority.approach_gain == 4.0
+    assert load_robot_config("jackal").priority.approach_gain == 0.0
+    assert load_robot_config("spot").priority.approach_gain == 0.0
+    with pytest.raises(ValidationError):
+        PriorityConfig(approach_gain=-1.0)
+
+
 # --------------------------------------------------------------------------- gate_release "predicted"
 
 

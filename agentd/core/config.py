@@ -220,6 +220,15 @@ class PriorityConfig(_Strict):
         "will reach the point before this robot could; only while this robot follows a searched "
         "path, as a car at a tight gap does)",
     )
+    approach_gain: float = Field(
+        0.0,
+        ge=0,
+        le=50,
+        description="headway policies: how a robot early for its turn slows (1/s). 0: it drives up "
+        "to the conflict point at the constant speed that arrives on time; k > 0: it drives no "
+        "faster than V − k·(V·t − s) (V its max speed, t its time, s its distance to the point), "
+        "holding back while far to reach the point at full speed on time",
+    )
     detect_dist: float = Field(3.0, gt=0, le=50, description="join a conflict this close to its zone (m)")
     heading_tol_deg: float = Field(75.0, gt=0, le=180, description="'heading toward the zone' tolerance")
 

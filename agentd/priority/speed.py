@@ -2,9 +2,8 @@
 
 Each policy is a pure function ``(conflict, fleet, me, headway_s) -> cap`` (m/s) registered by
 name; the robot config's ``priority.speed_policy`` (or ``agentd run --speed-policy``) selects one.
-A policy may also take the keywords ``headway_from`` and ``gate_release`` (the config's
-``priority.headway_from`` and ``priority.gate_release``); one registered without them is called
-without them.
+A policy may also take the keywords ``headway_from``, ``gate_release`` and ``approach_gain`` (the
+config's ``priority`` keys of those names); one registered without them is called without them.
 
 * ``inverse-sigma`` — the paper: V_max(σ) = V_MAX/σ, V_MAX the max speed gossiped by the robot
   with σ = 1.
@@ -15,7 +14,14 @@ without them.
       h_q = headway_s + (L_{q−1} + L_q) / (2 V_{q−1}),
 
   (s progress to the conflict point, V gossiped max speed, L footprint length), and drives no faster
-  than s_q / t_q to meet that time. The first robot is never slowed, robots far behind are slowed
+  than s_q / t_q to meet that time: it arrives on time at constant speed. With the robot config's
+  ``priority.approach_gain`` k > 0 (the F1/10's: 4 s⁻¹), it drives no faster than
+  V_q − k·(V_q·t_q − s_q) instead: V_q·t_q − s_q is how much too close it is to arrive at full speed
+  on time, and that shortfall decays at the rate k. So it holds back early, while it is far, and
+  reaches the point at full speed on time, instead of crawling up to it. Lab doorway, 3 cars, 25
+  trials at each of seeds 1–5, with ``headway_s`` 0.2: mean flow 3.14 (m·s)⁻¹ instead of 2.82 with
+  the constant-speed law, every car crossing at its full 1.5 m/s
+  (``benchmarks/results/variants-12b47fa/``). The first robot is never slowed, robots far behind are slowed
   only as much as needed, and the spacing at the bottleneck is about one body length plus
   ``headway_s`` of travel: close to the physical flow limit, without the V_MAX/σ crawl of late turns.
   A robot past the conflict point is never capped. A predecessor past the point (s < 0) counts
@@ -67,8 +73,8 @@ from agentd.world.zones import JUNCTION, PASSAGE
 
 
 class SpeedPolicy(Protocol):
-    """``(conflict, fleet, me, headway_s, *, headway_from, gate_release) -> cap`` (m/s): the speed
-    cap of fleet index ``me``; ``headway_s``, ``headway_from`` and ``gate_release`` as in the robot
+    """``(conflict, fleet, me, headway_s, *, headway_from, gate_release, approach_gain) -> cap``
+    (m/s): the speed cap of fleet index ``me``; ``headway_s`` and the keywords as in the robot
     config's ``priority``."""
 
     def __call__(
@@ -80,11 +86,12 @@ class SpeedPolicy(Protocol):
         *,
         headway_from: str = "now",
         gate_release: str = "passed",
+        approach_gain: float = 0.0,
     ) -> float: ...
 
 
 #: The keyword options a policy may take (the robot config's ``priority`` keys of those names).
-POLICY_OPTIONS = ("headway_from", "gate_release")
+POLICY_OPTIONS = ("headway_from", "gate_release", "approach_gain")
 
 
 GATE_DECEL = 1.0  # m/s², gentle enough for every bundled robot kind
@@ -116,7 +123,7 @@ def speed_policy(name: str) -> Callable[[Callable[..., float]], Callable[..., fl
         else:
 
             def adapted(
-                conflict: Conflict, fleet: Fleet, me: int, headway_s: float, **options: str
+                conflict: Conflict, fleet: Fleet, me: int, headway_s: float, **options: str | float
             ) -> float:
                 return fn(conflict, fleet, me, headway_s, **{k: v for k, v in options.items() if k in takes})
 
@@ -140,7 +147,9 @@ def get_speed_policy(name: str) -> SpeedPolicy:
 
 
 @speed_policy("inverse-sigma")
-def inverse_sigma(conflict: Conflict, fleet: Fleet, me: int, headway_s: float, **_options: str) -> float:
+def inverse_sigma(
+    conflict: Conflict, fleet: Fleet, me: int, headway_s: float, **_options: str | float
+) -> float:
     """V_MAX/σ (the paper)."""
     sigma = conflict.order.index(me) + 1
     v_max = float(fleet.max_speed[conflict.order[0]])
@@ -149,9 +158,19 @@ def inverse_sigma(conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *
 
 @speed_policy("headway")
 def headway(
-    conflict: Conflict, fleet: Fleet, me: int, headway_s: float, *, headway_from: str = "now", **_options: str
+    conflict: Conflict,
+    fleet: Fleet,
+    me: int,
+    headway_s: float,
+    *,
+    headway_from: str = "now",
+    approach_gain: float = 0.0,
+    **_options: str | float,
 ) -> float:
-    """Time-headway reservation at the conflict point (see module docs)."""
+    """Time-headway reservation at the conflict point (see module docs): the cap (m/s) that keeps
+    robot ``me`` from reaching the point before its scheduled time t_q (s); inf when nothing does.
+    ``approach_gain`` (1/s): 0 arrives at t_q at constant speed, s_q/t_q; k > 0 caps at
+    V_q − k·(V_q·t_q − s_q) (never below 0), to arrive at t_q at full speed."""
     s = conflict.progress
     t_prev = -math.inf
     prev = -1
@@ -169,7 +188,10 @@ def headway(
         if i == me:
             if s[i] <= 0.0 or t <= 0.0:
                 return math.inf
-            return float(s[i]) / t
+            if approach_gain <= 0.0:
+                return float(s[i]) / t
+            short = v * t - float(s[i])  # m too close to reach the point at full speed on time
+            return math.inf if short <= 0.0 else max(v - approach_gain * short, 0.0)
         t_prev, prev = t, i
     return math.inf
 
@@ -183,10 +205,11 @@ def gated_headway(
     *,
     headway_from: str = "now",
     gate_release: str = "passed",
+    approach_gain: float = 0.0,
 ) -> float:
     """``headway``, and wait outside the zone until the predecessor lets this robot in
     (:func:`_gate_open`; see the module docs)."""
-    cap = headway(conflict, fleet, me, headway_s, headway_from=headway_from)
+    cap = headway(conflict, fleet, me, headway_s, headway_from=headway_from, approach_gain=approach_gain)
     q = conflict.order.index(me)
     if q == 0 or conflict.distance is None:
         return cap
@@ -251,7 +274,9 @@ def zone_policy(name: str, kind: str) -> str:
 
 
 @speed_policy("by-zone-kind")
-def by_zone_kind(conflict: Conflict, fleet: Fleet, me: int, headway_s: float, **options: str) -> float:
+def by_zone_kind(
+    conflict: Conflict, fleet: Fleet, me: int, headway_s: float, **options: str | float
+) -> float:
     """The policy ``ZONE_KIND_POLICY`` names for this conflict's zone kind (given the options)."""
     policy = SPEED_POLICIES[zone_policy("by-zone-kind", conflict.kind)]
     return policy(conflict, fleet, me, headway_s, **options)
