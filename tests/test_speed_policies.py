@@ -276,12 +276,17 @@ def test_approach_gain_arrives_on_time_at_full_speed_where_constant_speed_crawls
     assert t_gain <= due + 0.1
 
 
-def test_approach_gain_config() -> None:
-    assert load_robot_config("f110").priority.approach_gain == 4.0
-    assert load_robot_config("jackal").priority.approach_gain == 0.0
-    assert load_robot_config("spot").priority.approach_gain == 0.0
+def test_approach_gain_and_path_headway_config() -> None:
+    for kind in ("f110", "f110-vesc"):
+        assert load_robot_config(kind).priority.approach_gain == 4.0
+        assert load_robot_config(kind).priority.path_headway_s == 0.2
+    for kind in ("jackal", "spot"):
+        assert load_robot_config(kind).priority.approach_gain == 0.0
+        assert load_robot_config(kind).priority.path_headway_s is None
     with pytest.raises(ValidationError):
         PriorityConfig(approach_gain=-1.0)
+    with pytest.raises(ValidationError):
+        PriorityConfig(path_headway_s=-0.1)
 
 
 # --------------------------------------------------------------------------- gate_release "predicted"
@@ -334,21 +339,25 @@ def test_gate_release_config() -> None:
 def test_a_car_is_let_in_early_only_along_a_searched_path(monkeypatch: pytest.MonkeyPatch) -> None:
     # the mixed doorway 3, trial 5, with the F1/10 on "predicted" everywhere: in the 1 m door the
     # car steered by the arcs, went in at full speed behind the Jackal and wedged at the wall
-    # beside the door. Without a searched path, "predicted" is "passed"
-    got: list[str] = []
+    # beside the door. Without a searched path, "predicted" is "passed". The same goes for the
+    # approach gain and the path headway: with the F1/10's 0.2 s headway on the arcs too, the
+    # mixed doorway 6 fell from 24/25 to 23/25 (trials 4 and 8: a car stuck at the door)
+    got: list[tuple[str, float, float]] = []
     real = prio.get_speed_policy
 
     def spy(name: str) -> Callable[..., float]:
         fn = real(name)
 
-        def recorded(conflict: Conflict, fleet: Fleet, me: int, headway_s: float, **options: str) -> float:
-            got.append(options["gate_release"])
+        def recorded(conflict: Conflict, fleet: Fleet, me: int, headway_s: float, **options) -> float:
+            got.append((options["gate_release"], options["approach_gain"], headway_s))
             return fn(conflict, fleet, me, headway_s, **options)
 
         return recorded
 
     monkeypatch.setattr(prio, "get_speed_policy", spy)
     spec = RobotSpec("r0", load_robot_config("f110"))
+    pcfg = spec.config.priority
+    assert (pcfg.approach_gain, pcfg.path_headway_s, pcfg.headway_s) == (4.0, 0.2, 0.3)
     own = RobotState("r0", Pose(-1.6, 0.0, 0.0), Twist(), spec.footprint, spec.limits.max_speed, stamp=0.0)
     other = RobotState("r1", Pose(-1.3, 0.9, -0.6), Twist(), spec.footprint, spec.limits.max_speed, stamp=0.0)
     obs = Observation(0.0, own, (other,), (1.2, 0.0), spec, _world("doorway-lab"), 0.025)
@@ -356,10 +365,16 @@ def test_a_car_is_let_in_early_only_along_a_searched_path(monkeypatch: pytest.Mo
     assert mem.car.path is not None
     got.clear()
     prio.snupi_priority(obs, mem)
-    assert got == ["predicted"]
+    assert got == [("predicted", 4.0, 0.2)]
     got.clear()
     prio.snupi_priority(obs, replace(mem, car=replace(mem.car, path=None)))
-    assert got == ["passed"]
+    assert got == [("passed", 0.0, 0.3)]
+    # a config without a path headway keeps headway_s on the path too
+    plain = RobotSpec("r0", load_robot_config("f110", overrides=["priority.path_headway_s=null"]))
+    obs = replace(obs, spec=plain, own=replace(own, footprint=plain.footprint))
+    got.clear()
+    prio.snupi_priority(obs, mem)
+    assert got == [("predicted", 4.0, 0.3)]
 
 
 # --------------------------------------------------------------------------- by-zone-kind

@@ -206,6 +206,13 @@ class PriorityConfig(_Strict):
         "junctions), gated-headway, headway or inverse-sigma",
     )
     headway_s: float = Field(0.3, ge=0, le=30, description="extra time headway between turns (s)")
+    path_headway_s: float | None = Field(
+        None,
+        ge=0,
+        le=30,
+        description="headway_s while the robot follows a searched path through a tight gap (a car "
+        "lining up with it, see planner.line_up_slack); unset: headway_s",
+    )
     headway_from: Literal["now", "pass"] = Field(
         "now",
         description="when the robot ahead has passed the conflict point, the headway runs from "
@@ -227,7 +234,8 @@ class PriorityConfig(_Strict):
         description="headway policies: how a robot early for its turn slows (1/s). 0: it drives up "
         "to the conflict point at the constant speed that arrives on time; k > 0: it drives no "
         "faster than V − k·(V·t − s) (V its max speed, t its time, s its distance to the point), "
-        "holding back while far to reach the point at full speed on time",
+        "holding back while far to reach the point at full speed on time. Only while the robot "
+        "follows a searched path through a tight gap (as path_headway_s); elsewhere 0",
     )
     detect_dist: float = Field(3.0, gt=0, le=50, description="join a conflict this close to its zone (m)")
     heading_tol_deg: float = Field(75.0, gt=0, le=180, description="'heading toward the zone' tolerance")

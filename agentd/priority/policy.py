@@ -175,8 +175,14 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
     fleet = Fleet.at(states, t_ref, accel=[tracks[st.robot_id].ax for st in states])
     policy = get_speed_policy(pcfg.speed_policy)
     options = {k: getattr(pcfg, k) for k in POLICY_OPTIONS}  # the config's priority keys of those names
-    if memory.car.path is None:  # let in early only along a searched path (see agentd.priority.speed)
+    # a car lining up for a tight gap on a searched path (see agentd.priority.speed) is let in early,
+    # held back to cross at full speed, and keeps its own headway; on the arcs it does none of these
+    headway_s = pcfg.headway_s
+    if memory.car.path is None:
         options["gate_release"] = "passed"
+        options["approach_gain"] = 0.0
+    elif pcfg.path_headway_s is not None:
+        headway_s = pcfg.path_headway_s
     tol = math.radians(pcfg.heading_tol_deg)
     caps: dict[str, float] = {}
     found: dict[str, tuple[object, Conflict]] = {}
@@ -208,7 +214,7 @@ def snupi_priority(obs: Observation, memory: Memory) -> tuple[float, PriorityMem
         views[z.name] = tuple(fleet.ids[i] for i in conflict.order)
         sigma[z.name] = conflict.order.index(0) + 1
         if len(conflict.order) >= 2:
-            caps[z.name] = policy(conflict, fleet, 0, pcfg.headway_s, **options)
+            caps[z.name] = policy(conflict, fleet, 0, headway_s, **options)
     hold, rejoin, slow_until = None, None, -math.inf
     if memory.plan is not None and not memory.arrived:
         hold = _stand_aside(obs, memory, prev.hold, fleet, found, pcfg.speed_policy, reach)

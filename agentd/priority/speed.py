@@ -21,7 +21,7 @@ config's ``priority`` keys of those names); one registered without them is calle
   reaches the point at full speed on time, instead of crawling up to it. Lab doorway, 3 cars, 25
   trials at each of seeds 1–5, with ``headway_s`` 0.2: mean flow 3.14 (m·s)⁻¹ instead of 2.82 with
   the constant-speed law, every car crossing at its full 1.5 m/s
-  (``benchmarks/results/variants-12b47fa/``). The first robot is never slowed, robots far behind are slowed
+  (``benchmarks/results/eval-214bd58/``). The first robot is never slowed, robots far behind are slowed
   only as much as needed, and the spacing at the bottleneck is about one body length plus
   ``headway_s`` of travel: close to the physical flow limit, without the V_MAX/σ crawl of late turns.
   A robot past the conflict point is never capped. A predecessor past the point (s < 0) counts

@@ -19,6 +19,8 @@ planner:
   carrot_dist: 1.5
   keep_path_margin: 0.0     # m; a searched path is dropped only for a robot stopped within obstacle_margin of it
 priority:
+  path_headway_s: 0.2       # s between cars at a tight gap (on a searched path), beyond a body length
+  approach_gain: 4.0        # 1/s: there, a car early for its turn holds back while far, to cross at full speed
   headway_from: pass        # the headway behind the car ahead runs from when it passed the gap
   gate_release: predicted   # let in once the car ahead will be through first (on a searched path)
 localization: {source: odometry}   # pose = integrated VESC odometry, starting at (0, 0, 0) on open
