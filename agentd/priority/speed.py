@@ -15,14 +15,18 @@ config's ``priority`` keys of those names); one registered without them is calle
 
   (s progress to the conflict point, V gossiped max speed, L footprint length), and drives no faster
   than s_q / t_q to meet that time: it arrives on time at constant speed. With the robot config's
-  ``priority.approach_gain`` k > 0 (the F1/10's: 4 s⁻¹), it drives no faster than
-  V_q − k·(V_q·t_q − s_q) instead: V_q·t_q − s_q is how much too close it is to arrive at full speed
-  on time, and that shortfall decays at the rate k. So it holds back early, while it is far, and
-  reaches the point at full speed on time, instead of crawling up to it. Lab doorway, 3 cars, 25
-  trials at each of seeds 1–5, with ``headway_s`` 0.2: mean flow 3.14 (m·s)⁻¹ instead of 2.82 with
-  the constant-speed law, every car crossing at its full 1.5 m/s
-  (``benchmarks/results/eval-214bd58/``). The first robot is never slowed, robots far behind are slowed
-  only as much as needed, and the spacing at the bottleneck is about one body length plus
+  ``priority.approach_gain`` k > 0, it drives no faster than V_q − k·(V_q·t_q − s_q) instead:
+  V_q·t_q − s_q is how much too close it is to arrive at full speed on time, and that shortfall
+  decays at the rate k. So it holds back early, while it is far, and reaches the point at full
+  speed on time, instead of crawling up to it. ``snupi_priority`` passes the gain (the F1/10's:
+  4 s⁻¹) only while the robot follows a searched path through a tight gap, with the headway
+  ``priority.path_headway_s`` there (the F1/10's: 0.2 s) instead of ``headway_s``. Lab doorway,
+  3 cars, 25 trials at each of seeds 1–5: mean flow 3.14 (m·s)⁻¹ instead of 2.82, 125
+  successes instead of 124, every car crossing at its full 1.5 m/s at seed 1; with the 0.2 s
+  headway on the arcs too, the mixed doorway 6 lost a second trial
+  (``benchmarks/results/eval-2d95c23/``, ``benchmarks/results/variants-214bd58/``).
+  The first robot is never slowed, robots far behind are slowed only as much as needed, and the
+  spacing at the bottleneck is about one body length plus
   ``headway_s`` of travel: close to the physical flow limit, without the V_MAX/σ crawl of late turns.
   A robot past the conflict point is never capped. A predecessor past the point (s < 0) counts
   as at the point now (t = 0; ``headway_from`` "now", the default), or, with the robot config's
