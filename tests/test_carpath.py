@@ -313,13 +313,18 @@ def test_a_car_follows_the_car_ahead_through_the_gap_without_stopping() -> None:
     # stood 0.8 m before the gap at 1.35 s while the first drove through it, because it kept off
     # where the first car was, as from a wall (and off where it would be 0.3 and 0.6 s on, in
     # the gap); at 38f67a2 ("passed") it slowed to 0.12 m/s at its stop line. Keeping off where
-    # the first car would stop, it rolls on behind it: at 0.3 m/s or more from 0.5 s until it
-    # has crossed
+    # the first car would stop, it rolls on behind it: once it has set off (0.5 m/s), at 0.3 m/s
+    # or more until it has crossed. With the approach gain (2d95c23) it waits at the start
+    # instead, and crosses at full speed (1.38 m/s at 651b432), 0.59 s after the first
     m, rec = run_trial(RunSpec("doorway-lab", 3, trials=25, seed=1), 5, keep_record=True)
     assert m["success"] == 1.0 and m["collisions"] == 0.0
     crossed = gap_crossing_times(rec)
     second = int(np.argsort(crossed)[1])
     t = np.arange(rec.speeds.shape[0]) * rec.dt
-    rolling = (t >= 0.5) & (t <= crossed[second])
-    assert float(np.min(rec.speeds[rolling, second])) > 0.3
-    assert np.sort(crossed)[1] - np.sort(crossed)[0] < 0.8  # 1.96 − 1.31 s; 2.22 − 1.31 s at 38f67a2
+    v = rec.speeds[:, second]
+    set_off = int(np.flatnonzero(v >= 0.5)[0])
+    rolling = (t >= t[set_off]) & (t <= crossed[second])
+    assert float(np.min(v[rolling])) > 0.3
+    assert v[round(crossed[second] / rec.dt)] > 1.45
+    # 1.90 − 1.31 s; 1.96 − 1.31 s at 651b432, 2.22 − 1.31 s at 38f67a2
+    assert np.sort(crossed)[1] - np.sort(crossed)[0] < 0.62
