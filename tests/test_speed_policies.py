@@ -348,7 +348,9 @@ def test_a_car_is_let_in_early_only_along_a_searched_path(monkeypatch: pytest.Mo
     def spy(name: str) -> Callable[..., float]:
         fn = real(name)
 
-        def recorded(conflict: Conflict, fleet: Fleet, me: int, headway_s: float, **options) -> float:
+        def recorded(
+            conflict: Conflict, fleet: Fleet, me: int, headway_s: float, **options: str | float
+        ) -> float:
             got.append((options["gate_release"], options["approach_gain"], headway_s))
             return fn(conflict, fleet, me, headway_s, **options)
 

@@ -22,12 +22,12 @@ config's ``priority`` keys of those names); one registered without them is calle
   4 s⁻¹) only while the robot follows a searched path through a tight gap, with the headway
   ``priority.path_headway_s`` there (the F1/10's: 0.2 s) instead of ``headway_s``. Lab doorway,
   3 cars, 25 trials at each of seeds 1–5: mean flow 3.14 (m·s)⁻¹ instead of 2.82, 125
-  successes instead of 124, every car crossing at its full 1.5 m/s at seed 1; with the 0.2 s
-  headway on the arcs too, the mixed doorway 6 lost a second trial
-  (``benchmarks/results/eval-2d95c23/``, ``benchmarks/results/variants-214bd58/``).
+  successes instead of 124; at seed 1, 48 of the 50 following cars cross at 1.49 m/s or more
+  (2 of 50 before). With the 0.2 s headway on the arcs too, the mixed doorway 6 lost a second
+  trial (``benchmarks/results/eval-2d95c23/``, ``benchmarks/results/variants-214bd58/``).
   The first robot is never slowed, robots far behind are slowed only as much as needed, and the
-  spacing at the bottleneck is about one body length plus
-  ``headway_s`` of travel: close to the physical flow limit, without the V_MAX/σ crawl of late turns.
+  spacing at the bottleneck is about one body length plus ``headway_s`` of travel: close to the
+  physical flow limit, without the V_MAX/σ crawl of late turns.
   A robot past the conflict point is never capped. A predecessor past the point (s < 0) counts
   as at the point now (t = 0; ``headway_from`` "now", the default), or, with the robot config's
   ``priority.headway_from: pass`` (the F1/10's), as having reached it −s/V ago, so that the
