@@ -86,6 +86,7 @@ def _run_spec(
     overrides: list[str] | None,
     time_limit: float | None,
     sensing: str = "default",
+    noise_pos: float | None = None,
 ) -> tuple[Any, Any]:
     """The scenario and a validated RunSpec from CLI options; a user error exits with status 2."""
     from agentd.core.config import ConfigError
@@ -106,6 +107,7 @@ def _run_spec(
             sensing=sensing,
             overrides=tuple(overrides or ()),
             time_limit=time_limit,
+            noise_pos=noise_pos,
         )
         robot_configs(spec)
         trial_robots(spec, 0)
@@ -151,6 +153,14 @@ def run(
             "(noisy, plus 0.02 rad heading and 0.02 m/s speed noise and 5% drops)."
         ),
     ] = "default",
+    noise_pos: Annotated[
+        float | None,
+        typer.Option(
+            "--noise-pos",
+            help="Position noise (m, standard deviation) of the sensing model instead of its 2 cm: "
+            "how σ agreement degrades with it. Only with a model that has position noise.",
+        ),
+    ] = None,
     jobs: Annotated[
         int | None, typer.Option("--jobs", "-j", help="Parallel processes (default: all cores).")
     ] = None,
@@ -186,7 +196,7 @@ def run(
     from agentd.sim.runner import run_trials
 
     sc, spec = _run_spec(
-        scenario, robots, trials, seed, planner, kind, speed_policy, overrides, time_limit, sensing
+        scenario, robots, trials, seed, planner, kind, speed_policy, overrides, time_limit, sensing, noise_pos
     )
 
     if queue_plot is not None and not sc.zones:
@@ -232,6 +242,7 @@ def run(
         "kinds": list(spec.kinds) or [sc.default_kind],
         "speed_policy": speed_policy,
         "sensing": sensing,
+        "noise_pos_m": spec.sensing_model().noise_pos,
         **agg,
     }
     if as_json:

@@ -252,6 +252,14 @@ ERRORS = {
         ("run", "doorway", "--robots", "2", "--time-limit", "5", "--speed-policy", "nonsense"),
         ("nonsense", "speed_policy", "headway", "inverse-sigma"),
     ),
+    "noise-pos-without-noise": (
+        ("run", "doorway", "--robots", "2", "--time-limit", "5", "--noise-pos", "0.01"),
+        ("--noise-pos", "position noise", "noisy"),
+    ),
+    "noise-pos-out-of-range": (
+        ("run", "doorway", "--robots", "2", "--time-limit", "5", "--sensing", "noisy", "--noise-pos", "-1"),
+        ("--noise-pos", "between 0 and 1 m"),
+    ),
     "unknown-map": (("maps", "zones", "no-such-map"), ("no-such-map",)),
 }
 

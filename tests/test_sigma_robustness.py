@@ -296,6 +296,39 @@ def test_the_named_sensing_models() -> None:
         SensingModel.named("lossy")
 
 
+def test_the_position_noise_of_a_named_model_can_be_set() -> None:
+    """``--noise-pos``: only the position noise changes, only where there is some, within 0-1 m."""
+    from agentd.sim.runner import RunSpec
+    from agentd.sim.simulator import SensingModel
+
+    noisy = SensingModel.named("noisy")
+    half = noisy.with_noise_pos(0.01)
+    assert half.noise_pos == 0.01 and half.latency_steps == noisy.latency_steps
+    assert half.noise_at == noisy.noise_at and half.noise_theta == noisy.noise_theta
+    assert SensingModel.named("localization").with_noise_pos(0.005).noise_tau > 0.0
+    assert not noisy.with_noise_pos(0.0).noisy  # latency only
+    with pytest.raises(ValueError, match="needs a sensing model with position noise"):
+        SensingModel.named("default").with_noise_pos(0.01)
+    for bad in (-0.01, 1.5, math.nan, math.inf):
+        with pytest.raises(ValueError, match="between 0 and 1 m"):
+            noisy.with_noise_pos(bad)
+    with pytest.raises(ValueError, match="needs a sensing model"):
+        RunSpec("doorway", 3, sensing="default", noise_pos=0.01)
+
+
+def test_the_position_noise_reaches_the_simulator() -> None:
+    """2 cm set explicitly is the noisy model itself, draw for draw; no noise is another run."""
+    from agentd.sim.runner import RunSpec, run_trial
+
+    def metrics(noise_pos: float | None) -> dict:
+        m, _ = run_trial(RunSpec("doorway", 3, 1, 1, sensing="noisy", noise_pos=noise_pos), 0)
+        return {k: v for k, v in m.items() if not k.startswith(("cycle_ms", "_"))}
+
+    plain = metrics(None)
+    assert metrics(0.02) == plain
+    assert metrics(0.0)["delta_v"] != plain["delta_v"]
+
+
 def test_own_state_is_judged_as_old_as_the_others_see_it() -> None:
     """Under a network latency of several cycles, a robot ranks its own published state of about
     that age (what the others have of it), not its fresher last one; one cycle late it is the last."""

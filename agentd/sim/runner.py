@@ -43,6 +43,7 @@ class RunSpec:
     sensing: str = "default"
     overrides: tuple[str, ...] = field(default_factory=tuple)
     time_limit: float | None = None
+    noise_pos: float | None = None  # m: the sensing model's position noise instead of its own
 
     def __post_init__(self) -> None:
         if self.planner not in PLANNERS:
@@ -51,7 +52,12 @@ class RunSpec:
             raise ValueError("--robots must be at least 1")
         if self.trials < 1:
             raise ValueError("--trials must be at least 1")
-        SensingModel.named(self.sensing)
+        self.sensing_model()
+
+    def sensing_model(self) -> SensingModel:
+        """The named sensing model, with ``noise_pos`` (m) as its position noise when set."""
+        model = SensingModel.named(self.sensing)
+        return model if self.noise_pos is None else model.with_noise_pos(self.noise_pos)
 
 
 @lru_cache(maxsize=8)
@@ -114,7 +120,7 @@ def run_trial(
         world,
         robots,
         time_limit=spec.time_limit or sc.time_limit,
-        sensing=SensingModel.named(spec.sensing),
+        sensing=spec.sensing_model(),
         seed=ss,
         success_radius=sc.success_radius,
         gap_line=sc.gap_line_tuple,

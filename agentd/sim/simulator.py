@@ -106,6 +106,20 @@ class SensingModel:
         if self.noise_tau < 0 or (self.noise_tau > 0 and self.noise_at != "robot"):
             raise ValueError("noise_tau must be ≥ 0, and is for noise_at='robot' only")
 
+    def with_noise_pos(self, noise_pos: float) -> SensingModel:
+        """This model with the position noise's standard deviation set to ``noise_pos`` (m, finite,
+        0 to 1), everything else as it is (``agentd run --noise-pos``: how σ agreement degrades
+        with the noise). Only for a model with position noise: adding noise to one without would
+        be a different model, not a stronger one."""
+        if not (math.isfinite(noise_pos) and 0.0 <= noise_pos <= 1.0):
+            raise ValueError(f"--noise-pos must be between 0 and 1 m, not {noise_pos!r}")
+        if self.noise_pos <= 0.0:
+            raise ValueError(
+                "--noise-pos needs a sensing model with position noise "
+                "(noisy, localization, jitter or faulty)"
+            )
+        return replace(self, noise_pos=float(noise_pos))
+
     @property
     def noisy(self) -> bool:
         return self.noise_pos > 0 or self.noise_theta > 0 or self.noise_vel > 0 or self.drop_prob > 0
