@@ -41,7 +41,7 @@ from agentd.planner.arcs import Body, rollout, sample_curvatures
 from agentd.planner.carrot import carrot, closest_segment, lineup_carrot, shortcut_start, visible_carrot
 from agentd.planner.critics import score
 from agentd.planner.obstacles import WallCloud, robots_points
-from agentd.planner.speed import stopping_distance, time_optimal_speed
+from agentd.planner.speed import margin_speed_limit, stopping_distance, time_optimal_speed
 from agentd.planner.window import lateral_speed_limit, lateral_window, yaw_window
 from agentd.priority.conflict import EXIT_DIST, EXIT_HEADING, MAX_PREDICT_S, Fleet, zone_view
 from agentd.priority.policy import snupi_priority
@@ -479,6 +479,9 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
 
     c = float(ro.curvature[best])
     v_max = min(lim.max_speed, cap, obs.world.graph.max_speed_near(pos))
+    if pcfg.margin_speed is not None:  # slower the deeper the arc runs into the margin band
+        clear = float(ro.clearance[best])
+        v_max = min(v_max, margin_speed_limit(clear, pcfg.obstacle_margin, pcfg.margin_speed, lim.max_speed))
     if abs(c) > 1e-9:
         v_max = min(v_max, lim.max_omega / abs(c), lateral_speed_limit(c, lim))
     # the yaw rate reaches the arc's (v·c) only at max_alpha: drive slowly enough that it does so

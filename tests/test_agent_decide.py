@@ -292,6 +292,33 @@ def test_commands_stay_within_limits(planner: str, kind: str, theta0: float) -> 
         assert math.hypot(c.vx, c.vy) <= lim.max_speed + 1e-9
 
 
+# a jamb from x = 1.6 to 2.2 along y = 0 in a large room: beside it, nothing ahead
+JAMB_ROOM = np.vstack(
+    [
+        [[0.0, -2.0, 10.0, -2.0], [10.0, -2.0, 10.0, 4.0], [10.0, 4.0, 0.0, 4.0], [0.0, 4.0, 0.0, -2.0]],
+        [[1.6, 0.0, 2.2, 0.0]],
+    ]
+)
+
+
+@pytest.mark.parametrize("y", [0.25, 0.28])
+def test_margin_speed_slows_a_robot_inside_its_margin_band_and_nowhere_else(y: float) -> None:
+    # a Jackal at 1.5 m/s with its side 0.035-0.065 m from a jamb beside it (inside the 0.1 m
+    # obstacle margin), the way ahead free: unset, it speeds up; with planner.margin_speed 0.2 its
+    # limit there is 0.2 + 1.8 · clearance / 0.1 (0.83-1.37 m/s), so it brakes; 1 m away from
+    # the jamb both speed up alike
+    def first_command(y0: float, margin_speed: float | None) -> Command:
+        ov = [] if margin_speed is None else [f"planner.margin_speed={margin_speed}"]
+        spec = RobotSpec("r0", load_robot_config("jackal", ov), planner="snupi")
+        w = world(JAMB_ROOM, NavGraph.from_arrays([[1.0, y0], [9.0, y0]], [[0, 1]]))
+        obs = observe(spec, Pose(2.0, y0, 0.0), (8.0, y0), w, twist=Twist(1.5, 0.0, 0.0))
+        return decide(obs, Memory())[0]
+
+    free, capped = first_command(y, None), first_command(y, 0.2)
+    assert free.vx > 1.5 and capped.vx < 1.5
+    assert first_command(1.0, 0.2).vx == first_command(1.0, None).vx > 1.5
+
+
 @pytest.mark.parametrize("planner", PLANNERS)
 @pytest.mark.parametrize("theta0", [0.0, math.pi])
 def test_drives_toward_the_goal_in_the_open(planner: str, theta0: float) -> None:

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from agentd.planner.speed import stopping_distance, time_optimal_speed
+from agentd.planner.speed import margin_speed_limit, stopping_distance, time_optimal_speed
 
 limits = st.tuples(
     st.floats(0.1, 3.0),  # v_max
@@ -57,3 +57,29 @@ def test_phases_accelerate_cruise_brake() -> None:
     assert time_optimal_speed(1.0, 0.0, 2.0, a, d, dt) == pytest.approx(1.0 - d * dt)  # nothing left
     # above v_max (e.g. σ just lowered the cap): slow down at the deceleration limit
     assert time_optimal_speed(2.0, 10.0, 1.0, a, d, dt) == pytest.approx(2.0 - d * dt)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.floats(-0.5, 2.0),
+    st.floats(0.0, 0.5),
+    st.floats(0.05, 3.0),
+    st.floats(0.1, 3.0),
+)
+def test_the_margin_speed_limit_rises_with_clearance_from_v_low_to_v_high(
+    clearance: float, margin: float, v_low: float, v_high: float
+) -> None:
+    lim = margin_speed_limit(clearance, margin, v_low, v_high)
+    assert min(v_low, v_high) - 1e-12 <= lim <= v_high + 1e-12
+    if margin == 0.0 or clearance >= margin:
+        assert lim == v_high
+    # deeper into the margin band never allows more speed
+    assert margin_speed_limit(clearance - 0.01, margin, v_low, v_high) <= lim + 1e-12
+
+
+def test_the_margin_speed_limit_at_its_ends() -> None:
+    assert margin_speed_limit(0.0, 0.1, 0.5, 2.0) == 0.5
+    assert margin_speed_limit(-0.02, 0.1, 0.5, 2.0) == 0.5  # inside the body: the floor
+    assert margin_speed_limit(0.05, 0.1, 0.5, 2.0) == pytest.approx(1.25)
+    assert margin_speed_limit(0.1, 0.1, 0.5, 2.0) == 2.0
+    assert margin_speed_limit(0.0, 0.1, 3.0, 2.0) == 2.0  # a floor above the top speed: the top speed

@@ -195,6 +195,15 @@ class PlannerConfig(_Strict):
         "bundled kinds: F1/10 6, Jackal 4, Spot 1). Only cars (robots that cannot turn in place) "
         "follow this way; the others ignore it",
     )
+    margin_speed: float | None = Field(
+        None,
+        gt=0,
+        le=20,
+        description="speed limit (m/s) on an arc that runs inside the obstacle margin: this at no "
+        "clearance, rising linearly to the robot's max speed at obstacle_margin (clearance from "
+        "walls and from other robots' outlines grown by robot_margin), so that a localization "
+        "error does not meet a jamb at speed; unset: no such limit",
+    )
     point_spacing: float = Field(0.1, gt=0.005, le=0.5, description="wall/robot sampling spacing (m)")
     weights: CriticWeights = CriticWeights()
 

@@ -37,6 +37,17 @@ def time_optimal_speed(
     return max(0.0, v - dv_d)
 
 
+def margin_speed_limit(clearance: float, margin: float, v_low: float, v_high: float) -> float:
+    """Speed limit (m/s) on an arc whose clearance (m, from the physical footprint's side to the
+    nearest obstacle point along it) is ``clearance``: ``v_low`` at no clearance, rising linearly to
+    ``v_high`` at ``margin`` (m) and beyond, so that a robot slows the deeper it drives into its
+    margin band. Never below ``min(v_low, v_high)``; ``v_high`` with no margin."""
+    if margin <= 0.0 or clearance >= margin:
+        return v_high
+    low = min(v_low, v_high)
+    return low + (v_high - low) * max(clearance, 0.0) / margin
+
+
 def _can_stop(v_next: float, v: float, dist_left: float, decel: float, dt: float) -> bool:
     """After holding v_next for one period, can the robot still stop within ``dist_left``?
 
