@@ -18,6 +18,8 @@ limits:
 planner:
   obstacle_margin: 0.1
   carrot_dist: 1.0
+  margin_speed: 0.5         # m/s inside the obstacle margin, rising to max_speed at its edge: a real
+                            # localizer's error must not meet a jamb at 2 m/s (README, known gaps)
 localization: {source: odometry}
 driver:
   name: jackal
