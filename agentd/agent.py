@@ -37,7 +37,7 @@ from agentd.core.config import RobotConfig
 from agentd.core.geometry import advance_pose, boxes_near, to_body, wrap_angle
 from agentd.core.types import Command, Footprint, KinematicModel, Limits, Pose, RobotState
 from agentd.manoeuvre import CarPathState
-from agentd.planner.arcs import Body, rollout, sample_curvatures
+from agentd.planner.arcs import Body, Rollouts, rollout, sample_curvatures
 from agentd.planner.carrot import carrot, closest_segment, lineup_carrot, shortcut_start, visible_carrot
 from agentd.planner.critics import score
 from agentd.planner.obstacles import WallCloud, robots_points
@@ -472,8 +472,16 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
         # no arc can be stopped on in time: brake as hard as allowed along the arc with the most
         # room that the robot can still follow (braking straight would leave the curve the robot is
         # on, e.g. into a door jamb; swinging to a sharp arc the other way does not follow it either)
-        room = np.where(window, ro.free_path, -np.inf) if window.any() else ro.free_path
-        c_room = float(ro.curvature[int(np.argmax(room))])
+        if pcfg.brake_arc == "clear":
+            hard = rollout(
+                spec.curvatures, pts, spec.body, 0.0, target, pcfg.max_free_path, pcfg.max_clearance,
+                stop_d, predicted=pred,
+            )
+            c_now = own.twist.omega / v if v > 0.1 else memory.last_curvature
+            c_room = _clearest_brake_arc(ro, hard.free_path, window, stop_d, c_now)
+        else:
+            room = np.where(window, ro.free_path, -np.inf) if window.any() else ro.free_path
+            c_room = float(ro.curvature[int(np.argmax(room))])
         v_b = brake(v, spec, obs.dt)
         return Command(v_b, 0.0, v_b * c_room), replace(memory, status="blocked", last_curvature=c_room)
 
@@ -498,6 +506,26 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     return Command(v_cmd, 0.0, v_cmd * c), replace(memory, status="goto", last_curvature=c)
 
 
+def _clearest_brake_arc(
+    ro: Rollouts, hard_free_path: np.ndarray, window: np.ndarray, stop_d: float, c_now: float
+) -> float:
+    """Curvature (1/m) to brake along when no arc leaves room to stop (``planner.brake_arc:
+    clear``): of the arcs the robot can follow (``window``; all when none), those with the most
+    free path for the bare footprint (``hard_free_path``, m, the margin ignored), counted up to
+    the stopping distance ``stop_d`` (m); of those, the one with the most clearance; then the one
+    nearest ``c_now``, the curvature it is on. The arcs' own free paths stop at the margin band,
+    a few centimetres or nothing when the robot is in it, and the longest of those can be a sharp
+    turn toward the wall (``longest``; see benchmarks/results/margin-speed-43c0e9c)."""
+    room = np.minimum(hard_free_path, stop_d)
+    if window.any():
+        room = np.where(window, room, -np.inf)
+    top = room >= np.max(room) - BRAKE_ROOM_TIE
+    clear = np.where(top, ro.clearance, -np.inf)
+    return float(ro.curvature[int(np.lexsort((-np.abs(ro.curvature - c_now), clear))[-1])])
+
+
+#: m: braking along the clearest arc, free paths this close to the longest count as equal
+BRAKE_ROOM_TIE = 1e-3
 SHORTCUT_LEN = 3.0  # m: a new plan's vertices this close to its start (along it, or straight) may be skipped
 HOLD_FACE_TOL = math.radians(15.0)  # rad: standing aside, a robot turns to face the lane to this
 HOLD_FOV_DEG = 20.0  # deg: going to a holding spot or the lane point, it turns in place beyond this

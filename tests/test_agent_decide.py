@@ -319,6 +319,26 @@ def test_margin_speed_slows_a_robot_inside_its_margin_band_and_nowhere_else(y: f
     assert first_command(1.0, 0.2).vx == first_command(1.0, None).vx > 1.5
 
 
+@pytest.mark.parametrize("y", [0.25, 0.27])
+def test_with_no_room_to_stop_brake_arc_clear_does_not_turn_toward_the_wall(y: float) -> None:
+    # a Jackal at 1 m/s along the box's south wall, its side 0.035-0.055 m from it: every arc's
+    # free path with the margin is 0-9.5 cm, short of the 0.125 m it needs to stop. 'longest'
+    # brakes along the longest of those, a sharp right turn, toward the wall; 'clear' along an
+    # arc the bare footprint has room to stop on, the straightest of the clearest
+    def first_command(brake_arc: str) -> tuple[Command, str]:
+        cfg = load_robot_config("jackal", [f"planner.brake_arc={brake_arc}"])
+        spec = RobotSpec("r0", cfg, planner="snupi")
+        obs = observe(spec, Pose(2.0, y, 0.0), (8.0, 2.0), twist=Twist(1.0, 0.0, 0.0))
+        cmd, mem = decide(obs, Memory())
+        return cmd, mem.status
+
+    (longest, s_longest), (clear, s_clear) = first_command("longest"), first_command("clear")
+    assert s_longest == s_clear == "blocked"
+    assert longest.vx == clear.vx < 1.0  # both brake
+    assert longest.omega / longest.vx < -1.5  # a sharp turn toward the wall (y = 0, to the right)
+    assert 0.0 <= clear.omega / clear.vx <= 0.2
+
+
 @pytest.mark.parametrize("planner", PLANNERS)
 @pytest.mark.parametrize("theta0", [0.0, math.pi])
 def test_drives_toward_the_goal_in_the_open(planner: str, theta0: float) -> None:

@@ -204,6 +204,15 @@ class PlannerConfig(_Strict):
         "walls and from other robots' outlines grown by robot_margin), so that a localization "
         "error does not meet a jamb at speed; unset: no such limit",
     )
+    brake_arc: Literal["longest", "clear"] = Field(
+        "longest",
+        description="when no arc leaves room to stop, the arc to brake along: 'longest', the longest "
+        "free path of the footprint with its margin (which inside the margin band is a few "
+        "centimetres or nothing, and can be a sharp turn toward the wall); 'clear', the most room "
+        "for the bare footprint up to the stopping distance, then the most clearance, then the "
+        "curvature it is on (better under localization error: benchmarks/results/"
+        "margin-speed-43c0e9c; the default until every stored row is re-run with it)",
+    )
     point_spacing: float = Field(0.1, gt=0.005, le=0.5, description="wall/robot sampling spacing (m)")
     weights: CriticWeights = CriticWeights()
 

@@ -20,6 +20,7 @@ planner:
   carrot_dist: 1.0
   margin_speed: 0.5         # m/s inside the obstacle margin, rising to max_speed at its edge: a real
                             # localizer's error must not meet a jamb at 2 m/s (README, known gaps)
+  brake_arc: clear           # with no room to stop, brake along the clearest arc, not a sharp turn
 localization: {source: odometry}
 driver:
   name: jackal
