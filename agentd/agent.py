@@ -453,8 +453,9 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     # lateral acceleration is limited), the best; if none of those is free, the best of all (the
     # speed controller brakes for it)
     window = lateral_window(ro.curvature, v, lim, obs.dt)
+    # the curvature it is on (1/m): its yaw rate over its speed, or the last one commanded when slow
+    kappa = own.twist.omega / v if v > 0.1 else memory.last_curvature
     if pcfg.yaw_slip is not None:
-        kappa = own.twist.omega / v if v > 0.1 else memory.last_curvature
         window &= yaw_window(ro.curvature, v, own.twist.omega, kappa, lim, spec.model, obs.dt, pcfg.yaw_slip)
     in_window = np.where(window, scored.total, np.inf)
     if not window[best] and np.isfinite(in_window).any():
@@ -469,16 +470,17 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     if step is not None:
         return step
     if not math.isfinite(scored.total[best]):
-        # no arc can be stopped on in time: brake as hard as allowed along the arc with the most
-        # room that the robot can still follow (braking straight would leave the curve the robot is
-        # on, e.g. into a door jamb; swinging to a sharp arc the other way does not follow it either)
+        # no arc can be stopped on in time: brake as hard as allowed along an arc that the robot
+        # can still follow (braking straight would leave the curve the robot is on, e.g. into a
+        # door jamb; swinging to a sharp arc the other way does not follow it either): with
+        # planner.brake_arc 'longest' the one with the longest free path, with 'clear' see
+        # _clearest_brake_arc (the free paths measured for the bare footprint, one more rollout)
         if pcfg.brake_arc == "clear":
             hard = rollout(
                 spec.curvatures, pts, spec.body, 0.0, target, pcfg.max_free_path, pcfg.max_clearance,
                 stop_d, predicted=pred,
             )
-            c_now = own.twist.omega / v if v > 0.1 else memory.last_curvature
-            c_room = _clearest_brake_arc(ro, hard.free_path, window, stop_d, c_now)
+            c_room = _clearest_brake_arc(ro, hard.free_path, window, stop_d, kappa)
         else:
             room = np.where(window, ro.free_path, -np.inf) if window.any() else ro.free_path
             c_room = float(ro.curvature[int(np.argmax(room))])
@@ -506,6 +508,10 @@ def decide(obs: Observation, memory: Memory) -> tuple[Command, Memory]:
     return Command(v_cmd, 0.0, v_cmd * c), replace(memory, status="goto", last_curvature=c)
 
 
+#: m: braking along the clearest arc, free paths this close to the longest count as equal
+BRAKE_ROOM_TIE = 1e-3
+
+
 def _clearest_brake_arc(
     ro: Rollouts, hard_free_path: np.ndarray, window: np.ndarray, stop_d: float, c_now: float
 ) -> float:
@@ -515,7 +521,7 @@ def _clearest_brake_arc(
     the stopping distance ``stop_d`` (m); of those, the one with the most clearance; then the one
     nearest ``c_now``, the curvature it is on. The arcs' own free paths stop at the margin band,
     a few centimetres or nothing when the robot is in it, and the longest of those can be a sharp
-    turn toward the wall (``longest``; see benchmarks/results/margin-speed-43c0e9c)."""
+    turn toward the wall (``longest``; measured in benchmarks/results/brake-arc-e9c2e5b)."""
     room = np.minimum(hard_free_path, stop_d)
     if window.any():
         room = np.where(window, room, -np.inf)
@@ -524,8 +530,6 @@ def _clearest_brake_arc(
     return float(ro.curvature[int(np.lexsort((-np.abs(ro.curvature - c_now), clear))[-1])])
 
 
-#: m: braking along the clearest arc, free paths this close to the longest count as equal
-BRAKE_ROOM_TIE = 1e-3
 SHORTCUT_LEN = 3.0  # m: a new plan's vertices this close to its start (along it, or straight) may be skipped
 HOLD_FACE_TOL = math.radians(15.0)  # rad: standing aside, a robot turns to face the lane to this
 HOLD_FOV_DEG = 20.0  # deg: going to a holding spot or the lane point, it turns in place beyond this

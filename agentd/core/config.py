@@ -210,8 +210,9 @@ class PlannerConfig(_Strict):
         "free path of the footprint with its margin (which inside the margin band is a few "
         "centimetres or nothing, and can be a sharp turn toward the wall); 'clear', the most room "
         "for the bare footprint up to the stopping distance, then the most clearance, then the "
-        "curvature it is on (better under localization error: benchmarks/results/"
-        "margin-speed-43c0e9c; the default until every stored row is re-run with it)",
+        "curvature it is on (better under localization error, and faster under exact sensing in the "
+        "10-robot rows: benchmarks/results/brake-arc-e9c2e5b; 'longest' stays the default until "
+        "every stored row is re-run with 'clear')",
     )
     point_spacing: float = Field(0.1, gt=0.005, le=0.5, description="wall/robot sampling spacing (m)")
     weights: CriticWeights = CriticWeights()
